@@ -11,11 +11,19 @@ Target (issue 3): 10 minutes at 500 Hz, jitter p99 ≤ 0.5 ms, 0 missed deadline
 deviation of the state inter-arrival time from the 2 ms cycle (host clock); a missed deadline is
 a cycle whose processing overran the cycle or a state that never reached the loop. Figures are
 printed and written to benchmarks/results/executor.json.
+
+By default both loops run real-time (``--no-realtime`` to compare): the fake's clock and the
+executor's loop with SCHED_FIFO where permitted, a short GIL switch interval, a frozen heap and,
+while the benchmark runs, a 0 µs CPU wake-up latency request (``/dev/cpu_dma_latency``, as
+cyclictest holds it). Before the run, ``--floor`` s of ``machine_floor.loopback_floor`` measure
+what this machine gives a bare two-process 2 ms loopback stream with no work at all: the
+executor cannot be steadier than that.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -28,17 +36,26 @@ from app.core.params import PlantParams
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
 from app.devices.executor import ExecutorSettings, RunExecutor
+from app.devices.realtime import cpu_latency_qos
+
+try:  # run as a script: benchmarks/ is on sys.path
+    from machine_floor import loopback_floor
+except ImportError:  # pragma: no cover - imported as benchmarks.bench_executor
+    from benchmarks.machine_floor import loopback_floor
 
 log = logging.getLogger("bench_executor")
 
 
-def bench(duration_s: float, model: str, state_timeout_cycles: float = 3.0) -> dict:
+def bench(
+    duration_s: float, model: str, state_timeout_cycles: float = 3.0, realtime: bool = True
+) -> dict:
     plant = PlantParams(contact_angle_rad=1e3)  # never reached: the loop runs free
-    cfg = FakeURRobotConfig(model=model, twin_params=plant)  # type: ignore[arg-type]
+    cfg = FakeURRobotConfig(model=model, twin_params=plant, realtime=realtime)  # type: ignore[arg-type]
     settings = ExecutorSettings(
         max_duration_s=duration_s,
         after_fault_record_s=0.1,
         state_timeout_cycles=state_timeout_cycles,
+        realtime=realtime,
     )
     t0 = time.perf_counter()
     with fake_cell(cfg) as (robot, sensor):
@@ -56,6 +73,7 @@ def bench(duration_s: float, model: str, state_timeout_cycles: float = 3.0) -> d
         "skipped_states": int(skipped),
         "sensor_samples": int(res.recording.sensor_raw.size),
         "sensor_gaps": int(res.sensor_stats.get("n_gaps", -1)),
+        "realtime": res.realtime,
         **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in timing.items()},
         "targets": {"jitter_p99_ms": 0.5, "deadline_misses": 0},
     }
@@ -71,12 +89,24 @@ def main() -> None:
         default=3.0,
         help="fail-safe: no state for this many cycles stops the run (the issue's 3)",
     )
+    ap.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True,
+        help="SCHED_FIFO loops, short GIL switch interval, frozen heap, CPU latency request",
+    )  # fmt: skip
+    ap.add_argument("--floor", type=float, default=30.0, help="machine floor probe, s (0: off)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results/executor.json")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    cycle_s = 0.002 if args.model == "e-series" else 0.008  # 500 Hz; CB3 125 Hz
+    with contextlib.ExitStack() as stack:
+        qos = stack.enter_context(cpu_latency_qos()) if args.realtime else False
+        floor = loopback_floor(args.floor, cycle_s) if args.floor > 0 else None
+        executor = bench(args.duration, args.model, args.state_timeout_cycles, args.realtime)
     result = {
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-        "executor": bench(args.duration, args.model, args.state_timeout_cycles),
+        "cpu_latency_request_held": qos,
+        "machine_floor": floor,
+        "executor": executor,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

@@ -80,7 +80,8 @@ class FakeURRobotConfig:
     ``plant``: ``"twin"`` (joint-1 physics and contact) or ``"kinematic"``; ``q0_rad``: start
     pose (default: the paper's pose); ``fake_bridge``: the child also runs the FDC2214 fake
     bridge on a pty (read :attr:`~app.devices.ur.FakeURRobot.bridge_port`); ``twin_params``,
-    ``seed``: the twin plant's parameters; ``faults``: FaultConfig fields at start.
+    ``seed``: the twin plant's parameters; ``faults``: FaultConfig fields at start;
+    ``realtime``: the fake's clock runs ``SCHED_FIFO`` where permitted (timing benchmarks).
     """
 
     model: URModel = "cb3"
@@ -91,6 +92,7 @@ class FakeURRobotConfig:
     seed: int = 0
     limits: RobotLimits = field(default_factory=RobotLimits)
     faults: dict[str, Any] = field(default_factory=dict)
+    realtime: bool = False
 
     def q0_array(self) -> np.ndarray | None:
         """``q0_rad`` as an array (None: the paper's pose)."""

@@ -51,6 +51,7 @@ from .base import (
     Robot,
     StateTimeoutError,
 )
+from .realtime import realtime_loop
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +109,10 @@ class ExecutorSettings:
     first state and the first sensor sample; ``after_fault_record_s``: recording after a
     fail-safe stop; ``settle_cycles``: states read (not recorded, nothing commanded) before
     the run starts, so that a stream that has just been opened has settled; ``calibration``:
-    the device calibration stored with the run (default: the twin's device).
+    the device calibration stored with the run (default: the twin's device); ``realtime``: run
+    the loop with ``SCHED_FIFO`` (where permitted), a short GIL switch interval and a frozen
+    heap (:func:`app.devices.realtime.realtime_loop`) — what the status achieved is in
+    :attr:`ExecutorResult.realtime`.
     """
 
     hold_s: float = 7.0
@@ -122,6 +126,7 @@ class ExecutorSettings:
     after_fault_record_s: float = 0.3
     settle_cycles: int = 10
     calibration: DeviceCalibration | None = None
+    realtime: bool = False
 
 
 @dataclass
@@ -159,6 +164,7 @@ class ExecutorResult:
     sensor_clock_offset_s: float
     sensor_stats: dict[str, Any] = field(default_factory=dict)
     message: str = ""
+    realtime: dict[str, Any] | None = None
 
     @property
     def controller_stop_time_s(self) -> float | None:
@@ -330,6 +336,12 @@ class RunExecutor:
             StateTimeoutError: no first state (nothing was commanded).
             DeviceError: no first sensor sample (nothing was commanded).
         """
+        with realtime_loop(self.settings.realtime) as status:
+            result = self._run()
+        result.realtime = None if status is None else status.as_dict()
+        return result
+
+    def _run(self) -> ExecutorResult:
         robot, sensor, s = self.robot, self.sensor, self.settings
         cycle = robot.cycle_s
         ctrl = self.controller_factory(self.spec, cycle, self.predictor, self.gains)

@@ -300,6 +300,7 @@ class FakeURRobot(URRobot):
             q0_rad=cfg.q0_array(),
             fake_bridge=cfg.fake_bridge,
             faults=FaultConfig(**cfg.faults) if cfg.faults else None,
+            realtime=cfg.realtime,
         )
         fake.start()
         try:

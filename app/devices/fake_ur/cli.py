@@ -66,6 +66,13 @@ def fake_ur(
         ),
     ] = False,
     seed: Annotated[int, typer.Option(help="Noise seed of the twin plant.")] = 0,
+    realtime: Annotated[
+        bool,
+        typer.Option(
+            help="Run the controller clock with SCHED_FIFO (root or CAP_SYS_NICE; falls back "
+            "with a warning) and a spinning final wait, for timing benchmarks."
+        ),
+    ] = False,
 ) -> None:
     """Run a fake UR10 controller until Ctrl-C: RTDE at the model's rate, speedj/stopj on the
     script port, the twin (or a kinematic plant) at the paper's pose. Port 0 picks a free port
@@ -83,4 +90,5 @@ def fake_ur(
         control_port,
         plant_factory(plant.value, **kwargs),
         fake_bridge=fake_bridge,
+        realtime=realtime,
     )

@@ -46,6 +46,7 @@ import re
 import selectors
 import signal
 import socket
+import sys
 import threading
 import time
 from collections import deque
@@ -58,6 +59,12 @@ import numpy as np
 
 from app.devices.fake_ur.kinematics import rotation_vector, tcp_and_elbow
 from app.devices.fake_ur.plant import PAPER_POSE_Q_RAD, FakeURPlant, KinematicPlant
+from app.devices.realtime import (
+    REALTIME_SPIN_S,
+    REALTIME_SWITCH_INTERVAL_S,
+    CycleClock,
+    enter_realtime,
+)
 from app.devices.rtde import protocol as p
 from app.devices.rtde.protocol import (
     ControllerVersion,
@@ -96,8 +103,14 @@ PROTECTIVE_STOP_DECEL_RAD_S2 = 10.0
 IDLE_DECEL_RAD_S2 = 1.0
 _STOPPED_SPEED_RAD_S = 1e-9
 _SEND_TIMEOUT_S = 1.0
+_MAX_BACKLOG_BYTES = 1 << 20
 _MAX_CATCHUP_S = 0.2  # a late clock steps (and streams) up to this much controller time at once
 CORRUPT_KINDS = ("size", "type", "short")
+KINEMATIC_OUTPUTS = frozenset(
+    {"actual_TCP_pose", "target_TCP_pose", "actual_TCP_speed", "target_TCP_speed",
+     "elbow_position", "elbow_velocity"}
+)  # fmt: skip
+"""Outputs that need forward kinematics; computed only while some recipe asks for them."""
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 
@@ -226,7 +239,11 @@ def _listen(host: str, port: int) -> socket.socket:
 
 
 class _RTDEConnection:
-    """One RTDE client: a reader thread (requests) and a sender thread (data packages)."""
+    """One RTDE client: a reader thread (requests and their replies), data packages written by
+    the controller's clock thread in its tick (non-blocking), and a flusher thread for what
+    could not be written at once (a client that reads slowly) and for delayed packages (fault).
+    A client whose backlog passes ``_MAX_BACKLOG_BYTES`` is disconnected, as a controller
+    drops a client that does not keep up."""
 
     def __init__(self, controller: FakeURController, sock: socket.socket, peer: str) -> None:
         self.controller = controller
@@ -241,11 +258,14 @@ class _RTDEConnection:
         self._next_recipe_id = 1
         self._accumulators: dict[int, float] = {}
         self._delayed: deque[tuple[float, bytes]] = deque()
+        self._backlog = bytearray()
+        self._wake = threading.Event()
+        self._last_tick: int | None = None
         self.packages_sent = 0
         self.corrupt_pending: str | None = None
         self.threads = [
             threading.Thread(target=self._read_loop, name=f"rtde-read-{peer}", daemon=True),
-            threading.Thread(target=self._send_loop, name=f"rtde-send-{peer}", daemon=True),
+            threading.Thread(target=self._flush_loop, name=f"rtde-flush-{peer}", daemon=True),
         ]
 
     def start(self) -> None:
@@ -261,6 +281,7 @@ class _RTDEConnection:
         except OSError:
             pass
         self.sock.close()
+        self._wake.set()
         with self.controller._tick_cond:
             self.controller._tick_cond.notify_all()
 
@@ -270,15 +291,45 @@ class _RTDEConnection:
             return self._send_locked(data)
 
     def _send_locked(self, data: bytes) -> bool:
+        """Blocking send (after any backlog, so that the byte stream stays in order)."""
         if self.closed.is_set():
             return False
         try:
+            if self._backlog:
+                self.sock.sendall(self._backlog)
+                self._backlog.clear()
             self.sock.sendall(data)
             return True
         except OSError as exc:
             log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
             self.close()
             return False
+
+    def _send_nowait_locked(self, data: bytes) -> bool:
+        """Send without blocking (the clock thread); what the socket does not take now goes to
+        the backlog for the flusher. False when the connection is (or gets) closed."""
+        if self.closed.is_set():
+            return False
+        if not self._backlog:
+            try:
+                n = self.sock.send(data, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                n = 0
+            except OSError as exc:
+                log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
+                self.close()
+                return False
+            if n == len(data):
+                return True
+            data = data[n:]
+        self._backlog += data
+        if len(self._backlog) > _MAX_BACKLOG_BYTES:
+            log.warning("RTDE %s: client does not read its data (%d B queued); closing",
+                        self.peer, len(self._backlog))  # fmt: skip
+            self.close()
+            return False
+        self._wake.set()
+        return True
 
     # -- requests --------------------------------------------------------------------------
 
@@ -387,6 +438,7 @@ class _RTDEConnection:
         with self.send_lock:
             self.output_recipes[recipe_id] = recipe
             self._send_locked(p.encode_setup_outputs_reply(recipe_id, types))
+        ctrl._update_kinematics_need()
         log.info("RTDE %s: output recipe %d, %d variables at %g Hz", self.peer, recipe_id,
                  len(names), frequency)  # fmt: skip
 
@@ -418,17 +470,31 @@ class _RTDEConnection:
 
     # -- data stream -----------------------------------------------------------------------
 
-    def _send_loop(self) -> None:
+    def deliver(self, ticks: list[tuple[int, Mapping[str, Any]]]) -> None:
+        """Called by the clock thread with the ticks it has just stepped (several after a
+        stall): stream them per recipe frequency."""
+        drop_after = self.controller._faults.drop_after_s
+        if drop_after is not None and time.monotonic() - self.accepted_at >= drop_after:
+            log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
+            self.close()
+            return
+        for tick, outputs in ticks:
+            elapsed = 1 if self._last_tick is None else tick - self._last_tick
+            self._last_tick = tick
+            self._produce(elapsed, outputs)
+
+    def _flush_loop(self) -> None:
+        """Write the backlog and the delayed packages when due; close after drop_after."""
         ctrl = self.controller
-        last_tick: int | None = None
+        if ctrl.realtime:
+            enter_realtime()
         try:
             while not self.closed.is_set():
-                with ctrl._tick_cond:
-                    ctrl._tick_cond.wait_for(
-                        lambda lt=last_tick: self.closed.is_set() or ctrl._published_tick != lt,
-                        timeout=0.1,
-                    )
-                    new_ticks = ctrl._ticks_after(last_tick)
+                timeout = 0.05
+                if self._delayed:
+                    timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
+                self._wake.wait(timeout)
+                self._wake.clear()
                 if self.closed.is_set():
                     break
                 drop_after = ctrl._faults.drop_after_s
@@ -436,13 +502,12 @@ class _RTDEConnection:
                     log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
                     self.close()
                     break
-                for tick, outputs in new_ticks:  # several when the clock caught up after a delay
-                    elapsed = 1 if last_tick is None else tick - last_tick
-                    last_tick = tick
-                    self._produce(elapsed, outputs)
+                with self.send_lock:
+                    if self._backlog:
+                        self._send_locked(b"")
                 self._flush_delayed()
         except Exception:
-            log.exception("RTDE %s: sender crashed", self.peer)
+            log.exception("RTDE %s: flusher crashed", self.peer)
             self.close()
 
     def _produce(self, elapsed: int, outputs: Mapping[str, Any]) -> None:
@@ -467,9 +532,13 @@ class _RTDEConnection:
                     data = _corrupt(data, kind)
                     log.warning("RTDE %s: fault: sending corrupted package (%s)", self.peer, kind)
                 delay = ctrl._faults.delay_s
-                if delay > 0:
-                    self._delayed.append((time.monotonic() + delay, data))
-                elif not self._send_locked(data):
+                if delay > 0 or self._delayed:  # delayed packages keep their order
+                    due = time.monotonic() + delay
+                    if self._delayed:
+                        due = max(due, self._delayed[-1][0])
+                    self._delayed.append((due, data))
+                    self._wake.set()
+                elif not self._send_nowait_locked(data):
                     return
 
     def _corruption_due(self) -> str | None:
@@ -518,6 +587,9 @@ class FakeURController:
         control_port: line-based fault-control port (None = disabled, 0 = free port).
         q0_rad: initial joint positions, rad (default: the paper's pose).
         faults: faults active from start.
+        realtime: run the clock and sender threads with ``SCHED_FIFO`` (where permitted) and a
+            spinning final wait (:mod:`app.devices.realtime`), as a controller's hard real-time
+            loop would; off by default (it spins 0.3 ms of every tick).
     """
 
     def __init__(
@@ -531,6 +603,7 @@ class FakeURController:
         control_port: int | None = None,
         q0_rad: np.ndarray | None = None,
         faults: FaultConfig | None = None,
+        realtime: bool = False,
     ) -> None:
         if model not in CONTROL_RATE_HZ:
             raise ValueError(f"model must be 'cb3' or 'e-series', got {model!r}")
@@ -569,6 +642,9 @@ class FakeURController:
         self._corrupt_request: str | None = None
         self._prev: dict[str, Any] = {}
         self._base_outputs = self._make_base_outputs()
+        self.realtime = bool(realtime)
+        self.realtime_status: dict[str, object] | None = None
+        self._need_kinematics = False
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -930,6 +1006,7 @@ class FakeURController:
                 self._rtde_conns.remove(conn)
             for name in [n for n, owner in self._input_owner.items() if owner is conn]:
                 del self._input_owner[name]
+        self._update_kinematics_need()
 
     def _lines(self, sock: socket.socket) -> Any:
         buf = b""
@@ -979,16 +1056,14 @@ class FakeURController:
     # -- clock and physics -----------------------------------------------------------------
 
     def _clock_loop(self) -> None:
-        period = self.period_s
         max_catchup = max(1, math.ceil(_MAX_CATCHUP_S * self.rate_hz))
-        t_next = time.monotonic() + period
+        if self.realtime:
+            self.realtime_status = enter_realtime().as_dict()
+            log.info("fake UR clock real-time status: %s", self.realtime_status)
+        clock = CycleClock(self.period_s, REALTIME_SPIN_S if self.realtime else 0.0)
         try:
             while not self._stop.is_set():
-                delay = t_next - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                due = 1 + int(max(0.0, time.monotonic() - t_next) / period)
-                n = min(due, max_catchup)
+                n = clock.wait(max_catchup)
                 ticks = []
                 with self._lock:
                     for _ in range(n):
@@ -998,10 +1073,6 @@ class FakeURController:
                         outputs["actual_execution_time"] = (time.perf_counter() - t0) * 1e3
                         ticks.append((self._tick, outputs))
                 self._publish(ticks)
-                t_next += n * period
-                if time.monotonic() - t_next > max_catchup * period:
-                    log.debug("fake UR clock lagging; skipping ahead")
-                    t_next = time.monotonic() + period
         except Exception:
             log.exception("fake UR clock thread crashed")
             raise
@@ -1052,22 +1123,10 @@ class FakeURController:
         current = np.array(plant.current_a, dtype=float)
         tq = np.array(plant.target_q_rad, dtype=float)
         tqd = np.array(plant.target_qd_rad_s, dtype=float)
-        pose, rot, elbow = tcp_and_elbow(q)
-        tpose, trot, _ = tcp_and_elbow(tq)
         prev = self._prev if not first else {}
-        tcp_speed = np.zeros(6)
-        ttcp_speed = np.zeros(6)
-        elbow_velocity = np.zeros(3)
-        tqdd = np.zeros(6)
-        if prev:
-            tcp_speed[:3] = (pose[:3] - prev["pose"][:3]) / dt
-            tcp_speed[3:] = rotation_vector(rot @ prev["rot"].T) / dt
-            ttcp_speed[:3] = (tpose[:3] - prev["tpose"][:3]) / dt
-            ttcp_speed[3:] = rotation_vector(trot @ prev["trot"].T) / dt
-            elbow_velocity = (elbow - prev["elbow"]) / dt
-            tqdd = (tqd - prev["tqd"]) / dt
-        self._prev = {"pose": pose, "rot": rot, "tpose": tpose, "trot": trot, "elbow": elbow,
-                      "tqd": tqd}  # fmt: skip
+        tqdd = (tqd - prev["tqd"]) / dt if prev else np.zeros(6)
+        kin = self._kinematic_outputs(q, tq, prev) if first or self._need_kinematics else {}
+        self._prev = {"tqd": tqd, **kin.pop("_prev", {})}
         protective = self._protective_stop
         safety_mode = SAFETY_MODE_PROTECTIVE_STOP if protective else SAFETY_MODE_NORMAL
         moving = self._motion is not None
@@ -1076,6 +1135,7 @@ class FakeURController:
         for name, value in self._inputs.items():
             if name in out:
                 out[name] = value
+        out.update(kin)
         out.update(
             timestamp=self._tick * dt,
             actual_q=q,
@@ -1086,12 +1146,6 @@ class FakeURController:
             target_q=tq,
             target_qd=tqd,
             target_qdd=tqdd,
-            actual_TCP_pose=pose,
-            target_TCP_pose=tpose,
-            actual_TCP_speed=tcp_speed,
-            target_TCP_speed=ttcp_speed,
-            elbow_position=elbow,
-            elbow_velocity=elbow_velocity,
             robot_mode=ROBOT_MODE_RUNNING,
             safety_mode=safety_mode,
             safety_status=safety_mode,
@@ -1117,27 +1171,52 @@ class FakeURController:
         )
         return out
 
+    def _kinematic_outputs(
+        self, q: np.ndarray, tq: np.ndarray, prev: Mapping[str, Any]
+    ) -> dict[str, Any]:
+        """TCP pose/speed and elbow outputs (speeds by differences with the previous tick; zero
+        on the first tick they are computed), plus ``_prev`` for the next tick."""
+        dt = self.period_s
+        pose, rot, elbow = tcp_and_elbow(q)
+        tpose, trot, _ = tcp_and_elbow(tq)
+        tcp_speed = np.zeros(6)
+        ttcp_speed = np.zeros(6)
+        elbow_velocity = np.zeros(3)
+        if "pose" in prev:
+            tcp_speed[:3] = (pose[:3] - prev["pose"][:3]) / dt
+            tcp_speed[3:] = rotation_vector(rot @ prev["rot"].T) / dt
+            ttcp_speed[:3] = (tpose[:3] - prev["tpose"][:3]) / dt
+            ttcp_speed[3:] = rotation_vector(trot @ prev["trot"].T) / dt
+            elbow_velocity = (elbow - prev["elbow"]) / dt
+        return {
+            "actual_TCP_pose": pose,
+            "target_TCP_pose": tpose,
+            "actual_TCP_speed": tcp_speed,
+            "target_TCP_speed": ttcp_speed,
+            "elbow_position": elbow,
+            "elbow_velocity": elbow_velocity,
+            "_prev": {"pose": pose, "rot": rot, "tpose": tpose, "trot": trot, "elbow": elbow},
+        }
+
+    def _update_kinematics_need(self) -> None:
+        """Recompute whether any connected client's output recipe needs kinematics."""
+        with self._lock:
+            self._need_kinematics = any(
+                KINEMATIC_OUTPUTS.intersection(r.names)
+                for c in self._rtde_conns
+                for r in c.output_recipes.values()
+            )
+
     def _publish(self, ticks: list[tuple[int, dict[str, Any]]]) -> None:
         with self._tick_cond:
             self._history.extend(ticks)
             self._state = self._state_candidate
             self._published_tick = ticks[-1][0]
             self._tick_cond.notify_all()
-
-    def _ticks_after(self, tick: int | None) -> list[tuple[int, dict[str, Any]]]:
-        """Published (tick, outputs) newer than ``tick`` (only the latest when None).
-        Call with ``_tick_cond`` held."""
-        if not self._history:
-            return []
-        if tick is None:
-            return [self._history[-1]]
-        newer = []
-        for item in reversed(self._history):
-            if item[0] <= tick:
-                break
-            newer.append(item)
-        newer.reverse()
-        return newer
+        with self._lock:
+            conns = list(self._rtde_conns)
+        for conn in conns:
+            conn.deliver(ticks)
 
 
 def _shutdown(sock: socket.socket) -> None:
@@ -1158,6 +1237,7 @@ def run_fake_ur(
     *,
     fake_bridge: bool = False,
     q0_rad: np.ndarray | None = None,
+    realtime: bool = False,
 ) -> None:
     """Run a fake UR controller until Ctrl-C or SIGTERM (blocking; for ``driftguard fake-ur``).
 
@@ -1165,13 +1245,15 @@ def run_fake_ur(
     ports are bound, so a parent process can read the actual ports when it passed 0; with
     ``fake_bridge`` the same process also runs the FDC2214 fake bridge on a pty, fed by the
     plant's ``sensor_counts_at`` when it has one (the twin plant), and the ready line ends with
-    ``bridge_port=<path>``.
+    ``bridge_port=<path>``. ``realtime``: SCHED_FIFO clock (see :class:`FakeURController`).
     """
     from app.devices.fdc2214.fake_bridge import FakeBridge
 
+    if realtime:
+        sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
     controller = FakeURController(
         host, rtde_port, script_port, model, plant_factory, control_port=control_port,
-        q0_rad=q0_rad,
+        q0_rad=q0_rad, realtime=realtime,
     )  # fmt: skip
     bridge: FakeBridge | None = None
     previous = None
