@@ -539,3 +539,56 @@ def test_any_plant_following_the_protocol_plugs_in() -> None:
     np.testing.assert_allclose(sample["actual_q"], PAPER_POSE_Q_RAD)
     np.testing.assert_array_equal(sample["actual_current"], 1.75)
     assert plant.steps > 0
+
+
+# --- the clock's own sending ---------------------------------------------------------------
+
+
+def test_kinematics_are_computed_only_while_a_recipe_asks_for_them(controller) -> None:
+    assert controller._need_kinematics is False
+    with _streaming(controller, fields=["timestamp", "actual_TCP_pose", "actual_TCP_speed"]) as c:
+        assert controller._need_kinematics is True
+        with URScriptClient("127.0.0.1", controller.script_port) as script:
+            script.speedj([SPEED, 0, 0, 0, 0, 0], 10.0, 0.5)
+            for _ in range(20):
+                a = c.receive(timeout=1.0)
+            b = c.receive(timeout=1.0)
+        dt = b["timestamp"] - a["timestamp"]
+        # TCP speed is the difference of consecutive poses: a moving base joint moves the TCP
+        v = (b["actual_TCP_pose"][:3] - a["actual_TCP_pose"][:3]) / dt
+        np.testing.assert_allclose(b["actual_TCP_speed"][:3], v, rtol=0.05, atol=1e-4)
+        assert np.linalg.norm(v) > 0.01
+    assert _wait_until(lambda: controller._need_kinematics is False)
+
+
+def test_a_client_that_does_not_read_is_dropped_and_the_clock_keeps_time(
+    monkeypatch, caplog
+) -> None:
+    import app.devices.fake_ur.server as server
+
+    monkeypatch.setattr(server, "_MAX_BACKLOG_BYTES", 4096)
+    original = server.FakeURController._on_accept
+
+    def small_buffers(self, kind, sock, peer):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+        original(self, kind, sock, peer)
+
+    monkeypatch.setattr(server.FakeURController, "_on_accept", small_buffers)
+    with FakeURController(rtde_port=0, script_port=0, model="e-series") as ctrl:
+        raw = socket.socket()
+        raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        raw.connect(("127.0.0.1", ctrl.rtde_port))
+        client = RTDEClient("127.0.0.1", ctrl.rtde_port, 2.0)
+        client._sock = raw  # the handshake through our client, then it stops reading
+        assert client.negotiate_protocol_version(2)
+        client.setup_outputs(list(p.OUTPUT_VARIABLES)[:40], 500.0)
+        client.send_start()
+        t0 = ctrl.state().timestamp_s
+        assert _wait_until(lambda: ctrl.rtde_connection_count == 0, timeout=10.0)
+        w1, t1 = time.monotonic(), ctrl.state().timestamp_s
+        time.sleep(0.2)
+        w2, t2 = time.monotonic(), ctrl.state().timestamp_s
+        assert t1 > t0
+        assert t2 - t1 == pytest.approx(w2 - w1, abs=0.05)  # the clock was never blocked
+        raw.close()
+    assert any("does not read its data" in r.getMessage() for r in caplog.records)

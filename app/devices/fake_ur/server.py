@@ -42,7 +42,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import re
+import select
 import selectors
 import signal
 import socket
@@ -259,6 +261,7 @@ class _RTDEConnection:
         self._accumulators: dict[int, float] = {}
         self._delayed: deque[tuple[float, bytes]] = deque()
         self._backlog = bytearray()
+        self._backlog_since = 0.0
         self._wake = threading.Event()
         self._last_tick: int | None = None
         self.packages_sent = 0
@@ -291,28 +294,14 @@ class _RTDEConnection:
             return self._send_locked(data)
 
     def _send_locked(self, data: bytes) -> bool:
-        """Blocking send (after any backlog, so that the byte stream stays in order)."""
-        if self.closed.is_set():
-            return False
-        try:
-            if self._backlog:
-                self.sock.sendall(self._backlog)
-                self._backlog.clear()
-            self.sock.sendall(data)
-            return True
-        except OSError as exc:
-            log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
-            self.close()
-            return False
-
-    def _send_nowait_locked(self, data: bytes) -> bool:
-        """Send without blocking (the clock thread); what the socket does not take now goes to
-        the backlog for the flusher. False when the connection is (or gets) closed."""
+        """Send without ever blocking (the clock thread calls this in its tick): what the
+        socket does not take now is queued behind the backlog, in order, for the flusher.
+        False when the connection is (or gets) closed."""
         if self.closed.is_set():
             return False
         if not self._backlog:
             try:
-                n = self.sock.send(data, socket.MSG_DONTWAIT)
+                n = _write_nowait(self.sock, data)
             except BlockingIOError:
                 n = 0
             except OSError as exc:
@@ -322,14 +311,44 @@ class _RTDEConnection:
             if n == len(data):
                 return True
             data = data[n:]
+            self._backlog_since = time.monotonic()
         self._backlog += data
         if len(self._backlog) > _MAX_BACKLOG_BYTES:
-            log.warning("RTDE %s: client does not read its data (%d B queued); closing",
-                        self.peer, len(self._backlog))  # fmt: skip
-            self.close()
+            self._drop_slow_client()
             return False
         self._wake.set()
         return True
+
+    def _drop_slow_client(self) -> None:
+        log.warning("RTDE %s: client does not read its data (%d B queued); closing",
+                    self.peer, len(self._backlog))  # fmt: skip
+        self.close()
+
+    def _drain_backlog(self) -> None:
+        """Write the backlog as the socket takes it, without holding the send lock while
+        waiting; a backlog older than the send timeout drops the client."""
+        while not self.closed.is_set():
+            with self.send_lock:
+                if not self._backlog:
+                    return
+                try:
+                    n = _write_nowait(self.sock, self._backlog)
+                except BlockingIOError:
+                    n = 0
+                except OSError as exc:
+                    log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
+                    self.close()
+                    return
+                del self._backlog[:n]
+                if not self._backlog:
+                    return
+                if time.monotonic() - self._backlog_since > _SEND_TIMEOUT_S:
+                    self._drop_slow_client()
+                    return
+            try:
+                select.select([], [self.sock], [], 0.05)
+            except (OSError, ValueError):
+                return
 
     # -- requests --------------------------------------------------------------------------
 
@@ -502,9 +521,7 @@ class _RTDEConnection:
                     log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
                     self.close()
                     break
-                with self.send_lock:
-                    if self._backlog:
-                        self._send_locked(b"")
+                self._drain_backlog()
                 self._flush_delayed()
         except Exception:
             log.exception("RTDE %s: flusher crashed", self.peer)
@@ -538,7 +555,7 @@ class _RTDEConnection:
                         due = max(due, self._delayed[-1][0])
                     self._delayed.append((due, data))
                     self._wake.set()
-                elif not self._send_nowait_locked(data):
+                elif not self._send_locked(data):
                     return
 
     def _corruption_due(self) -> str | None:
@@ -560,6 +577,13 @@ class _RTDEConnection:
                 _, data = self._delayed.popleft()
                 if not self._send_locked(data):
                     return
+
+
+def _write_nowait(sock: socket.socket, data: bytes | bytearray) -> int:
+    """Write what the socket takes now (``BlockingIOError`` if nothing). Not ``sock.send``:
+    on a socket with a timeout CPython waits for writability before sending, whatever the
+    flags; the descriptor itself is non-blocking in that mode."""
+    return os.write(sock.fileno(), data)
 
 
 def _corrupt(package: bytes, kind: str) -> bytes:
