@@ -9,8 +9,9 @@ Layout (each module small, nothing built at import):
   Tasks carry only ids (ints); the database rows are the truth.
 - :mod:`app.jobs.runner` — the run lifecycle: queued → running → done | failed | cancelled |
   interrupted, per-cell lock for physical runs, no automatic retries.
-- :mod:`app.jobs.executors` — backend registry (``"sim"`` → the twin); real devices register
-  their executor here later.
+- :mod:`app.jobs.executors` — backend registry: ``"sim"`` → the twin (batched), ``"ur"`` and
+  ``"fake-ur"`` → :mod:`app.jobs.device_executor` (each run in real time through the run
+  executor against the campaign's stored robot and sensor devices).
 - :mod:`app.jobs.campaigns` — campaign planning (paper-replication preset, custom), queueing
   as a unit, stage advancement, progress, cancel, re-queue.
 - :mod:`app.jobs.training` — velocity-net training from stored runs, gain tuning, CV.

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -20,7 +20,10 @@ from app.core.control import PIDGains, VelocityPredictor
 from app.core.params import PlantParams
 from app.core.recording import RunRecording
 from app.core.twin import Conditions, simulate
-from app.storage.records import Run
+from app.storage.records import Device, Run
+
+CONTROLLER_STOP = "current_threshold"
+"""A real-time executor's stop reason for the controller's own (current-threshold) stop."""
 
 
 class RunInterrupted(Exception):
@@ -37,6 +40,28 @@ class BatchRequest:
     predictor: VelocityPredictor | None
     gains: PIDGains
     should_stop: Callable[[int], bool]
+    robot_device: Device | None = None
+    sensor_device: Device | None = None
+
+
+@dataclass(frozen=True)
+class ExecutedRun:
+    """A run executed in real time on a cell: the recording and the executor's account of it
+    (``stop_reason``: ``current_threshold`` or a fail-safe's name, None without a stop;
+    ``stop_time_s``: its first stop command, s from run start; ``message``;
+    ``deadline_misses``; ``timing``: jitter/processing figures, ms)."""
+
+    recording: RunRecording
+    stop_reason: str | None
+    stop_time_s: float | None = None
+    message: str = ""
+    deadline_misses: int = 0
+    timing: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def safety_stop(self) -> bool:
+        """Whether a fail-safe (not the controller's threshold) ended the run."""
+        return self.stop_reason not in (None, CONTROLLER_STOP)
 
 
 class Executor(Protocol):
@@ -44,7 +69,7 @@ class Executor(Protocol):
 
     physical: bool
 
-    def execute(self, request: BatchRequest) -> list[RunRecording]:
+    def execute(self, request: BatchRequest) -> Sequence[RunRecording | ExecutedRun]:
         """Execute every run of ``request`` (same order) or raise."""
         ...
 
@@ -101,8 +126,12 @@ class SimulatedExecutor:
 
 
 def default_executors() -> dict[str, Executor]:
-    """A fresh registry with the simulated backend (``"sim"``)."""
-    return {"sim": SimulatedExecutor()}
+    """A fresh registry: the simulated backend (``"sim"``) and the real-time cell executor for
+    ``"ur"`` and ``"fake-ur"`` robots (:class:`app.jobs.device_executor.DeviceExecutor`)."""
+    from app.jobs.device_executor import DeviceExecutor
+
+    cell = DeviceExecutor()
+    return {"sim": SimulatedExecutor(), "ur": cell, "fake-ur": cell}
 
 
 ExecutorRegistry = Mapping[str, Executor]

@@ -7,6 +7,12 @@ text in the row; :class:`RunInterrupted`, ``KeyboardInterrupt`` and ``SystemExit
 ``interrupted``. No automatic retries. Physical runs run one at a time per robot cell under a
 huey lock; a run whose cell is busy stays ``queued`` and is tried again after a short delay.
 Afterwards the campaign is advanced (:func:`app.jobs.campaigns.advance_campaign`).
+
+A physical run comes back as an :class:`~app.jobs.executors.ExecutedRun`. Ended by the
+controller's current threshold (or not stopped) it is scored like a simulated run; ended by a
+fail-safe it is stored with all its series, metrics, stop time and reason but no verdict, as
+``interrupted`` (an operator STOP: ``cancelled``, data kept). Its deadline misses go to the row
+and the executor's timing figures to ``conditions["executor"]``.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from huey.exceptions import TaskLockedException
 
 from app.core.control import PIDGains
 from app.jobs import campaigns as campaign_jobs
-from app.jobs.executors import BatchRequest, Executor, RunInterrupted
+from app.jobs.executors import BatchRequest, ExecutedRun, Executor, RunInterrupted
 from app.jobs.recordings import recording_channels, run_calibration
 from app.jobs.scoring import score_recording
 from app.jobs.system import JobSystem
@@ -122,12 +128,21 @@ def _start_and_run(
 
     try:
         gains, predictor = _controller(system, campaign, started)
+        robot_dev = sensor_dev = None
+        if executor.physical:
+            with system.session_factory() as s:
+                if campaign.robot_device_id is not None:
+                    robot_dev = repo.get_device(s, campaign.robot_device_id)
+                if campaign.sensor_device_id is not None:
+                    sensor_dev = repo.get_device(s, campaign.sensor_device_id)
         request = BatchRequest(
             runs=started,
             calibration=run_calibration(started[0]),
             predictor=predictor,
             gains=gains,
             should_stop=should_stop,
+            robot_device=robot_dev,
+            sensor_device=sensor_dev,
         )
         recordings = executor.execute(request)
         if len(recordings) != len(started):
@@ -168,9 +183,52 @@ def _mark(system: JobSystem, runs: Sequence[Run], status: str, error: str) -> No
                 pass
 
 
+def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_requested: bool):
+    """Store a physical run (see the module docstring)."""
+    rec = done.recording
+    scored = score_recording(rec, body_region=campaign.body_region)
+    repo.save_series(s, run.id, recording_channels(rec), replace=True)
+    repo.update_run_conditions(
+        s,
+        run.id,
+        {"executor": {"stop_reason": done.stop_reason, "message": done.message, **done.timing}},
+    )
+    if done.safety_stop or stop_requested:
+        reason = done.stop_reason or "operator_stop"
+        if done.safety_stop:
+            what = f"fail-safe stop: {reason}" + (f" ({done.message})" if done.message else "")
+        else:
+            what = f"cancelled on request after the run ended ({reason})"
+        status = "cancelled" if reason == "operator_stop" or stop_requested else "interrupted"
+        repo.transition_run(
+            s,
+            run.id,
+            status,
+            stop_time_s=done.stop_time_s,
+            stop_reason=reason,
+            metrics=scored["metrics"],
+            deadline_misses=done.deadline_misses,
+            **({"error": what} if status == "interrupted" else {}),
+        )
+        repo.append_run_log(s, run.id, f"{what}; all data kept, no verdict")
+        return
+    repo.finish_run(
+        s,
+        run.id,
+        stop_time_s=scored["stop_time_s"],
+        stop_reason=scored["stop_reason"],
+        metrics=scored["metrics"],
+        verdict=scored["verdict"],
+        deadline_misses=done.deadline_misses,
+    )
+
+
 def _store_result(system: JobSystem, campaign: Campaign, run: Run, rec, should_stop) -> None:
     with system.session_factory() as s:
         try:
+            if isinstance(rec, ExecutedRun):
+                _store_executed(s, campaign, run, rec, should_stop(run.id))
+                return
             if should_stop(run.id):
                 repo.cancel_run(s, run.id)
                 repo.append_run_log(s, run.id, "cancelled on request; results discarded")

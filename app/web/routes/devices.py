@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, File, Form, Query, UploadFile
 
 from app.analysis.calibration_fit import load_calibration_csv
+from app.devices.stored_config import DeviceConfigError, validate_device
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, PageDep, SessionDep
 from app.web.problems import ApiProblem
@@ -35,6 +36,14 @@ def list_devices(
 
 @router.post("/devices", response_model=DeviceOut, status_code=201)
 def create_device(body: DeviceIn, session: SessionDep, user: CurrentUser) -> DeviceOut:
+    """Register a robot or sensor. Hardware backends (robots ``ur``, ``fake-ur``; sensors
+    ``fdc2214``) must carry a valid driver config; a bad one is refused naming the field."""
+    try:
+        validate_device(body.kind, body.backend, body.config)
+    except DeviceConfigError as exc:
+        raise ApiProblem(
+            422, "validation-error", "Invalid device config", str(exc), field="body.config"
+        ) from None
     return DeviceOut.of(repo.create_device(session, **body.model_dump()))
 
 

@@ -1,0 +1,171 @@
+"""Typed device configs from a stored device (backend name + JSON config, as the web service keeps
+them), with errors that name the field.
+
+Robot backends: ``"ur"`` (:class:`~app.devices.config.URRobotConfig`: a UR10 / URSim over the
+network) and ``"fake-ur"`` (:class:`~app.devices.config.FakeURRobotConfig`: the fake controller
+with the twin behind it, its FDC2214 fake bridge included). Sensor backend: ``"fdc2214"``
+(:class:`~app.devices.config.FDC2214SerialConfig`). ``"sim"`` devices need no config here (the
+twin runs batched, not through the executor).
+
+Besides its driver's fields a robot's config may hold an ``"executor"`` object with
+:class:`~app.devices.executor.ExecutorSettings` fields that belong to the cell, not to a run
+(:class:`CellExecutorOptions`: ``realtime``, ``state_timeout_cycles`` — at most the issue's 3 —,
+``max_duration_s``, ``fault_decel_rad_s2``, ``after_fault_record_s``, ``first_state_timeout_s``,
+``settle_cycles``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+from .base import RobotLimits
+from .config import FakeURRobotConfig, FDC2214SerialConfig, URRobotConfig
+
+ROBOT_BACKENDS: dict[str, type] = {"ur": URRobotConfig, "fake-ur": FakeURRobotConfig}
+"""Robot backends run through the run executor, by stored backend name."""
+SENSOR_BACKENDS: dict[str, type] = {"fdc2214": FDC2214SerialConfig}
+"""Sensor backends, by stored backend name."""
+
+
+class CellExecutorOptions(BaseModel):
+    """ExecutorSettings fields a robot device's ``"executor"`` object may set (SI)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    realtime: bool = False
+    state_timeout_cycles: float = Field(default=3.0, gt=0, le=3.0)
+    max_duration_s: float = Field(default=60.0, gt=0)
+    fault_decel_rad_s2: float = Field(default=4.0, gt=0)
+    after_fault_record_s: float = Field(default=0.3, ge=0)
+    first_state_timeout_s: float = Field(default=2.0, gt=0)
+    settle_cycles: int = Field(default=10, ge=0)
+
+
+class _FakeURIn(BaseModel):
+    """The stored fields of a fake-ur robot (the twin's parameters are the defaults)."""
+
+    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+
+    model: Literal["cb3", "e-series"] = "cb3"
+    plant: Literal["twin", "kinematic"] = "twin"
+    q0_rad: tuple[float, float, float, float, float, float] | None = None
+    seed: int = 0
+    limits: RobotLimits = Field(default_factory=RobotLimits)
+    faults: dict[str, Any] = Field(default_factory=dict)
+    realtime: bool = False
+    fake_bridge: Literal[True] = True
+
+
+class DeviceConfigError(ValueError):
+    """A stored device config that does not describe a usable device; the message names the
+    field (``config.limits.max_speed_rad_s: ...``)."""
+
+
+@dataclass(frozen=True)
+class RobotDevice:
+    """A robot device's driver config and its cell's executor options."""
+
+    backend: str
+    config: Any
+    executor: dict[str, Any] = field(default_factory=dict)
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    return ".".join(["config", *(str(p) for p in loc)])
+
+
+def _check_keys(config: Mapping[str, Any], allowed: set[str] | frozenset[str], where: str) -> None:
+    unknown = sorted(set(config) - set(allowed))
+    if unknown:
+        raise DeviceConfigError(
+            f"{where}: unknown key(s) {', '.join(map(repr, unknown))} "
+            f"(allowed: {', '.join(sorted(allowed))})"
+        )
+
+
+def _validate(cls: type, config: Mapping[str, Any], backend: str) -> Any:
+    try:
+        return TypeAdapter(cls).validate_python(dict(config))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+        raise DeviceConfigError(
+            f"{backend} device {_loc(first['loc'])}: {first['msg']}{more}"
+        ) from exc
+
+
+def _fields(cls: type) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
+    """The typed driver config of a stored robot device.
+
+    Raises:
+        DeviceConfigError: unknown backend, unknown keys, wrong types or values (named).
+    """
+    if backend not in ROBOT_BACKENDS:
+        raise DeviceConfigError(
+            f"robot backend {backend!r} does not run through the executor "
+            f"(known: {', '.join(sorted(ROBOT_BACKENDS))})"
+        )
+    cfg = dict(config or {})
+    executor = cfg.pop("executor", None) or {}
+    if not isinstance(executor, Mapping):
+        raise DeviceConfigError(f"{backend} device config.executor: must be an object")
+    try:
+        options = CellExecutorOptions.model_validate(executor)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise DeviceConfigError(
+            f"{backend} device {_loc(('executor', *first['loc']))}: {first['msg']}"
+        ) from exc
+    if isinstance(cfg.get("limits"), Mapping):
+        _check_keys(cfg["limits"], _fields(RobotLimits), f"{backend} device config.limits")
+    cls = ROBOT_BACKENDS[backend]
+    if cls is FakeURRobotConfig:
+        fields = _validate(_FakeURIn, cfg, backend)
+        if fields.faults:
+            from .fake_ur.server import FaultConfig
+
+            _check_keys(fields.faults, _fields(FaultConfig), f"{backend} device config.faults")
+        typed: Any = FakeURRobotConfig(**dict(fields))
+    else:
+        _check_keys(cfg, _fields(cls), f"{backend} device config")
+        typed = _validate(cls, cfg, backend)
+    return RobotDevice(backend, typed, options.model_dump(exclude_unset=True))
+
+
+def sensor_config(backend: str, config: Mapping[str, Any] | None) -> Any:
+    """The typed config of a stored sensor device.
+
+    Raises:
+        DeviceConfigError: unknown backend, unknown keys, wrong types or values (named).
+    """
+    if backend not in SENSOR_BACKENDS:
+        raise DeviceConfigError(
+            f"sensor backend {backend!r} is not a hardware sensor "
+            f"(known: {', '.join(sorted(SENSOR_BACKENDS))})"
+        )
+    cls = SENSOR_BACKENDS[backend]
+    cfg = dict(config or {})
+    _check_keys(cfg, _fields(cls), f"{backend} device config")
+    return _validate(cls, cfg, backend)
+
+
+def validate_device(kind: str, backend: str, config: Mapping[str, Any] | None) -> None:
+    """Check a device before it is stored: hardware backends must have a valid config; other
+    backends (``"sim"``, names a later driver will claim) are accepted as they are.
+
+    Raises:
+        DeviceConfigError: see :func:`robot_device` / :func:`sensor_config`.
+    """
+    if kind == "robot" and backend in ROBOT_BACKENDS:
+        robot_device(backend, config)
+    elif kind == "sensor" and backend in SENSOR_BACKENDS:
+        sensor_config(backend, config)

@@ -1,0 +1,162 @@
+"""The worker's executor for real (and fake) robot cells: each run through
+:class:`~app.devices.executor.RunExecutor` against the campaign's robot and sensor devices.
+
+The runner hands a physical backend one run at a time under the cell's lock. For each run this
+executor builds the devices from their stored configs (:mod:`app.devices.stored_config`),
+connects, executes in real time and disconnects — whatever happens, the devices are closed
+(the driver stops the arm first). An operator STOP (``/runs/{id}/cancel`` or the campaign's
+cancel, seen through ``should_stop``) is polled by a helper thread once per robot cycle and
+reaches the loop as an Event, so it takes effect within one cycle of being seen.
+
+The result is an :class:`ExecutedRun`: the recording plus what the executor knows and the
+recording does not — the stop reason (``current_threshold`` or a fail-safe), its message, the
+deadline misses and the timing figures. The runner stores a fail-safe-stopped run with all its
+data and its reason, without a verdict.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from app.campaigns import RunSpec
+from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
+from app.devices.cell import fake_cell
+from app.devices.config import FakeURRobotConfig
+from app.devices.executor import ExecutorResult, ExecutorSettings, RunExecutor
+from app.devices.stored_config import RobotDevice, robot_device, sensor_config
+from app.jobs.executors import BatchRequest, ExecutedRun
+from app.storage.records import Device, Run
+
+log = logging.getLogger(__name__)
+
+
+def executed_run(res: ExecutorResult) -> ExecutedRun:
+    """The job system's account of an executor result."""
+    timing: dict[str, Any] = dict(res.timing())
+    timing["sensor_clock_offset_s"] = res.sensor_clock_offset_s
+    timing["commands_clamped"] = res.n_clamped
+    if res.realtime is not None:
+        timing["realtime"] = res.realtime
+    return ExecutedRun(
+        res.recording,
+        res.stop_reason,
+        res.stop_time_s,
+        res.message,
+        int(res.deadline_misses),
+        timing,
+    )
+
+
+CellOpener = Callable[[RobotDevice, Device | None], contextlib.AbstractContextManager]
+
+
+@contextlib.contextmanager
+def open_device_cell(
+    robot: RobotDevice, sensor: Device | None
+) -> Iterator[tuple[Robot, ForceSensor]]:
+    """Connect the robot and open the sensor of a stored cell; close both afterwards.
+
+    A ``fake-ur`` robot brings its own fake FDC2214 bridge (a sensor device, if the campaign
+    names one, must then be a ``fake-bridge`` placeholder); a ``ur`` robot needs an
+    ``fdc2214`` sensor device.
+    """
+    if isinstance(robot.config, FakeURRobotConfig):
+        if sensor is not None and sensor.backend != "fake-bridge":
+            raise ValueError(
+                f"sensor device {sensor.id} ({sensor.backend!r}): a fake-ur robot reads its own "
+                "fake bridge; use no sensor device or one with backend 'fake-bridge'"
+            )
+        with fake_cell(robot.config) as cell:
+            yield cell
+        return
+    if sensor is None:
+        raise ValueError("a 'ur' robot cell needs a sensor device (backend 'fdc2214')")
+    scfg = sensor_config(sensor.backend, sensor.config)
+    with make_robot(robot.config) as r, make_sensor(scfg) as s:
+        yield r, s
+
+
+@contextlib.contextmanager
+def _stop_poller(
+    should_stop: Callable[[int], bool], run_id: int, period_s: float
+) -> Iterator[threading.Event]:
+    """An Event set once ``should_stop(run_id)`` is true, polled every ``period_s`` s."""
+    stop = threading.Event()
+    done = threading.Event()
+
+    def poll() -> None:
+        while not done.wait(period_s):
+            try:
+                if should_stop(run_id):
+                    stop.set()
+                    return
+            except Exception:  # a failing check is a reason to stop, not to go on blind
+                log.exception("run %d: operator-stop check failed; stopping", run_id)
+                stop.set()
+                return
+
+    thread = threading.Thread(target=poll, name=f"stop-poll-{run_id}", daemon=True)
+    thread.start()
+    try:
+        yield stop
+    finally:
+        done.set()
+        thread.join(1.0)
+
+
+def run_spec(run: Run) -> RunSpec:
+    """The domain run of a stored one."""
+    c = run.conditions
+    return RunSpec(
+        speed_deg_s=run.speed_deg_s,
+        drift_ma_s=run.drift_ma_s,
+        compensation=run.compensation,
+        repetition=run.repetition,
+        stop_signal=str(c.get("stop_signal", "measured")),
+        stop_current_a=float(c.get("stop_current_a", 1.75)),
+        median_window=int(c.get("median_window", 40)),
+    )
+
+
+@dataclass
+class DeviceExecutor:
+    """Physical backend of the job system (``"ur"``, ``"fake-ur"``): one run at a time."""
+
+    physical: bool = True
+    open_cell: CellOpener = open_device_cell
+    stop_poll_s: float | None = None
+    """Operator-stop poll period, s (None: one robot cycle)."""
+
+    def execute(self, request: BatchRequest) -> list[ExecutedRun]:
+        if request.robot_device is None:
+            raise ValueError("a physical run needs the campaign's robot device")
+        robot_dev = robot_device(request.robot_device.backend, request.robot_device.config)
+        return [self._one(request, robot_dev, run) for run in request.runs]
+
+    def _one(self, request: BatchRequest, robot_dev: RobotDevice, run: Run) -> ExecutedRun:
+        settings = ExecutorSettings(
+            hold_s=float(run.conditions.get("hold_s", 7.0)),
+            calibration=request.calibration,
+            **robot_dev.executor,
+        )
+        with self.open_cell(robot_dev, request.sensor_device) as (robot, sensor):
+            period = self.stop_poll_s or robot.cycle_s
+            with _stop_poller(request.should_stop, run.id, period) as stop:
+                executor = RunExecutor(
+                    robot,
+                    sensor,
+                    run_spec(run),
+                    predictor=request.predictor if run.compensation else None,
+                    gains=request.gains,
+                    stop_event=stop,
+                    settings=settings,
+                )
+                result = executor.run()
+        log.info("run %d on %s: stop %s, %d deadline misses", run.id, robot_dev.backend,
+                 result.stop_reason, result.deadline_misses)  # fmt: skip
+        return executed_run(result)

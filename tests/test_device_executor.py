@@ -1,0 +1,216 @@
+"""The worker's physical backend: stored device configs, runs of a campaign through the run
+executor against the fake UR (real TCP, its fake serial bridge), fail-safe and operator stops
+stored with their data."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from huey import MemoryHuey
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.devices.config import FakeURRobotConfig, FDC2214SerialConfig, URRobotConfig
+from app.devices.stored_config import DeviceConfigError, robot_device, sensor_config
+from app.jobs import campaigns as cj
+from app.jobs.campaigns import CampaignRequest
+from app.jobs.system import JobSystem, make_job_system
+from app.settings import get_settings
+from app.storage import repository as repo
+from app.storage.db import make_engine, make_session_factory, upgrade_database
+from app.web.app import create_app
+
+pytestmark = pytest.mark.timeout(120)
+
+
+# --- stored configs ------------------------------------------------------------------------
+
+
+def test_stored_configs_build_the_typed_driver_configs() -> None:
+    ur = robot_device(
+        "ur",
+        {
+            "host": "192.168.10.2",
+            "model": "e-series",
+            "limits": {"max_speed_rad_s": 0.2, "q_window_rad": [[-1, 1]] * 6},
+            "executor": {"realtime": True, "state_timeout_cycles": 2},
+        },
+    )
+    assert isinstance(ur.config, URRobotConfig)
+    assert ur.config.rate_hz == 500.0 and ur.config.limits.max_speed_rad_s == 0.2
+    assert ur.executor == {"realtime": True, "state_timeout_cycles": 2.0}
+    fake = robot_device("fake-ur", {"model": "cb3", "faults": {"protective_stop": True}})
+    assert isinstance(fake.config, FakeURRobotConfig) and fake.config.fake_bridge
+    assert fake.config.faults == {"protective_stop": True}
+    assert sensor_config("fdc2214", {"port": "/dev/ttyACM0"}) == FDC2214SerialConfig("/dev/ttyACM0")
+
+
+@pytest.mark.parametrize(
+    ("backend", "config", "named"),
+    [
+        ("ur", {}, "config.host: Field required"),
+        ("ur", {"host": "x", "rtde_port": "abc"}, "config.rtde_port"),
+        ("ur", {"host": "x", "model": "ur20"}, "config.model"),
+        ("ur", {"host": "x", "bogus": 1}, "'bogus'"),
+        (
+            "ur",
+            {"host": "x", "limits": {"max_sped": 1}},
+            "config.limits: unknown key(s) 'max_sped'",
+        ),
+        ("ur", {"host": "x", "limits": {"max_accel_rad_s2": -1}}, "max_accel_rad_s2 must be"),
+        ("ur", {"host": "x", "executor": {"hold_s": 3}}, "config.executor.hold_s"),
+        ("ur", {"host": "x", "executor": {"state_timeout_cycles": 50}}, "less than or equal to 3"),
+        ("ur", {"host": "x", "executor": {"realtime": "maybe"}}, "config.executor.realtime"),
+        ("fake-ur", {"fake_bridge": False}, "config.fake_bridge"),
+        ("fake-ur", {"faults": {"explode": True}}, "config.faults: unknown key(s) 'explode'"),
+        ("fake-ur", {"q0_rad": [0.0, 1.0]}, "config.q0_rad"),
+        ("kuka", {}, "robot backend 'kuka'"),
+    ],
+)
+def test_bad_robot_configs_are_refused_naming_the_field(backend, config, named) -> None:
+    with pytest.raises(DeviceConfigError) as info:
+        robot_device(backend, config)
+    assert named in str(info.value)
+
+
+def test_bad_sensor_config_is_refused() -> None:
+    with pytest.raises(DeviceConfigError, match=r"config\.port: Field required"):
+        sensor_config("fdc2214", {})
+    with pytest.raises(DeviceConfigError, match="sensor backend 'sim'"):
+        sensor_config("sim", {})
+
+
+def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path) -> None:
+    settings = get_settings(data_dir=tmp_path / "data")
+    upgrade_database(settings.database_url)
+    with TestClient(create_app(settings, immediate_queue=True)) as client:
+        bad = {"kind": "robot", "name": "ur10", "backend": "ur", "config": {"rtde_port": 30004}}
+        r = client.post("/api/v1/devices", json=bad)
+        assert r.status_code == 422
+        assert r.headers["content-type"].startswith("application/problem+json")
+        assert "config.host: Field required" in r.json()["detail"]
+        assert client.get("/api/v1/devices").json()["total"] == 0  # nothing stored
+        good = {**bad, "config": {"host": "192.168.10.2", "model": "cb3"}}
+        assert client.post("/api/v1/devices", json=good).status_code == 201
+
+
+# --- campaigns on the fake cell through the job system -------------------------------------
+
+
+@pytest.fixture
+def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
+    settings = get_settings(data_dir=tmp_path)
+    upgrade_database(settings.database_url)
+    engine = make_engine(settings.database_url)
+    yield make_session_factory(engine)
+    engine.dispose()
+
+
+def _campaign(factory, system: JobSystem, config: dict, drifts=(0.0, 90.0)) -> int:
+    with factory() as s:
+        robot = repo.create_device(s, kind="robot", name="fake", backend="fake-ur", config=config)
+        req = CampaignRequest(
+            name="cell",
+            preset="custom",
+            speeds_deg_s=(4.0,),
+            drifts_ma_s=drifts,
+            repetitions=1,
+            hold_s=0.5,
+            robot_device_id=robot.id,
+        )
+        return cj.create_campaign(s, req).id
+
+
+def _runs(factory, cid: int):
+    with factory() as s:
+        return repo.list_runs(s, campaign_id=cid).items
+
+
+def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=True), factory)
+    assert system.executors["fake-ur"].physical
+    cid = _campaign(factory, system, {"model": "cb3"})
+    cj.queue_campaign(system, cid)
+    runs = _runs(factory, cid)
+    assert [r.status for r in runs] == ["done", "done"], [r.error for r in runs]
+    for run in runs:
+        assert run.physical
+        ex = run.conditions["executor"]
+        assert ex["stop_reason"] == "current_threshold"
+        assert ex["cycle_ms"] == pytest.approx(8.0)
+        assert ex["cycles"] > 100 and run.deadline_misses == ex["deadline_misses"]
+        assert run.verdict is not None
+        assert run.verdict["quasi_static_limit_n"] == pytest.approx(160.0)
+        assert run.stop_time_s is not None and 2.0 < run.stop_time_s < 4.0
+        with factory() as s:
+            channels = {i.channel for i in repo.list_series(s, run.id)}
+        assert {"robot.actual_current_0", "controller.current_meas_a", "sensor.raw"} <= channels
+    slow, fast = (r.metrics["peak_force_n"] for r in runs)
+    assert 30.0 < slow < fast < 120.0  # 90 mA/s of drift stops later: more force
+
+
+def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_but_no_verdict(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=True), factory)
+    cid = _campaign(factory, system, {"model": "cb3", "faults": {"protective_stop": True}}, (0.0,))
+    cj.queue_campaign(system, cid)
+    (run,) = _runs(factory, cid)
+    assert run.status == "interrupted"
+    assert run.stop_reason == "protective_stop"
+    assert "fail-safe stop: protective_stop" in run.error
+    assert run.verdict is None and run.metrics is not None
+    assert run.stop_time_s == pytest.approx(0.0, abs=0.02)  # at the first cycle
+    with factory() as s:
+        assert repo.list_series(s, run.id)  # the data is kept
+
+
+def test_operator_stop_while_running_keeps_the_data(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=True), factory)
+    cid = _campaign(factory, system, {"model": "cb3"}, (0.0,))
+    (queued,) = _runs(factory, cid)
+
+    def press_stop() -> None:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            with factory() as s:
+                if repo.get_run(s, queued.id).status == "running":
+                    break
+            time.sleep(0.05)
+        time.sleep(1.0)  # into the approach
+        cj.cancel_run(system, queued.id)
+
+    presser = threading.Thread(target=press_stop)
+    presser.start()
+    cj.queue_campaign(system, cid)
+    presser.join()
+    (run,) = _runs(factory, cid)
+    assert run.status == "cancelled"
+    assert run.stop_reason == "operator_stop"
+    assert 0.1 < run.stop_time_s < 2.0  # during the approach, before the contact at ≈ 2.5 s
+    assert run.metrics["peak_force_n"] < 5.0  # stopped before touching the surrogate
+    assert run.verdict is None
+    with factory() as s:
+        assert repo.list_series(s, run.id)
+
+
+def test_the_stop_poller_sets_its_event_within_a_poll_period() -> None:
+    from app.jobs.device_executor import _stop_poller
+
+    flip_at = time.monotonic() + 0.2
+    with _stop_poller(lambda run_id: time.monotonic() >= flip_at, 7, 0.002) as stop:
+        assert stop.wait(2.0)
+        seen = time.monotonic()
+    assert seen - flip_at < 0.002 + 0.02  # one poll period (+ scheduling slack)
+
+
+def test_a_failing_stop_check_stops_rather_than_going_on_blind() -> None:
+    from app.jobs.device_executor import _stop_poller
+
+    def broken(run_id: int) -> bool:
+        raise RuntimeError("database is locked")
+
+    with _stop_poller(broken, 7, 0.002) as stop:
+        assert stop.wait(1.0)
