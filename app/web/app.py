@@ -21,6 +21,7 @@ from fastapi.templating import Jinja2Templates
 
 from app import __version__
 from app.jobs.queue import make_consumer
+from app.jobs.recovery import recover_orphaned_runs
 from app.settings import Settings, get_settings
 from app.web.pages import install_pages
 from app.web.problems import install_problem_handlers
@@ -33,10 +34,12 @@ STATIC_DIR = PROJECT_ROOT / "static"
 TEMPLATES_DIR = PROJECT_ROOT / "templates"
 
 
-def _lifespan(runtime: WebRuntime, embedded_workers: int):
+def _lifespan(runtime: WebRuntime, embedded_workers: int, recover: bool):
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         consumer = None
+        if recover:
+            recover_orphaned_runs(runtime.jobs)
         if embedded_workers > 0:
             consumer = make_consumer(runtime.jobs.huey, workers=embedded_workers, embedded=True)
             consumer.start()
@@ -55,13 +58,16 @@ def create_app(
     *,
     immediate_queue: bool = False,
     embedded_workers: int = 0,
+    recover_orphans: bool = False,
 ) -> FastAPI:
     """Build the web app.
 
     ``settings``: default :func:`get_settings` (environment). ``immediate_queue``: run tasks
     synchronously at enqueue (tests). ``embedded_workers``: start a huey consumer with this many
     worker threads for the app's lifetime (``driftguard serve``); 0 = a separate
-    ``driftguard worker`` consumes the queue.
+    ``driftguard worker`` consumes the queue. ``recover_orphans``: at start-up, mark runs left
+    ``running`` by a dead worker ``interrupted`` and release stale cell locks
+    (:func:`app.jobs.recovery.recover_orphaned_runs`; only where no other worker runs).
     """
     settings = settings or get_settings()
     runtime = make_runtime(settings, immediate_queue=immediate_queue)
@@ -70,7 +76,7 @@ def create_app(
         version=__version__,
         description="Collision-test validation of collaborative robots (ISO/TS 15066) with "
         "current-drift compensation: campaigns, runs, series, bundles, verdicts.",
-        lifespan=_lifespan(runtime, embedded_workers),
+        lifespan=_lifespan(runtime, embedded_workers, recover_orphans),
     )
     app.state.runtime = runtime
     app.state.templates = Jinja2Templates(directory=str(TEMPLATES_DIR))

@@ -53,6 +53,14 @@ def serve(
     host: Annotated[str, typer.Option(help="Bind address.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
     workers: Annotated[int, typer.Option(help="Embedded queue worker threads (0: none).")] = 2,
+    recover: Annotated[
+        bool,
+        typer.Option(
+            help="At start, mark runs left 'running' by a dead worker 'interrupted' and release "
+            "stale cell locks (default with an embedded worker; turn off if separate "
+            "'driftguard worker' processes share the database)."
+        ),
+    ] = True,
 ) -> None:
     """Run the web service with an embedded queue consumer and the simulated devices
     (runs ``db upgrade`` first)."""
@@ -63,13 +71,21 @@ def serve(
     logging.basicConfig(level=logging.INFO)
     typer.echo(f"database at head: {_upgrade()}")
     _ensure_sim_devices()
-    uvicorn.run(create_app(embedded_workers=workers), host=host, port=port)
+    app = create_app(embedded_workers=workers, recover_orphans=recover and workers > 0)
+    uvicorn.run(app, host=host, port=port)
 
 
 @cli.command()
 def worker(
     workers: Annotated[int, typer.Option(help="Worker processes/threads.")] = 2,
     worker_type: Annotated[str, typer.Option(help="'thread' or 'process'.")] = "process",
+    recover: Annotated[
+        bool,
+        typer.Option(
+            help="Before consuming, mark runs left 'running' by a dead worker 'interrupted' and "
+            "release stale cell locks. Only when this is the only worker of the database."
+        ),
+    ] = False,
 ) -> None:
     """Run a queue consumer (needs DRIFTGUARD_QUEUE_URL shared with the web service)."""
     from app.jobs.queue import make_consumer, make_huey
@@ -81,7 +97,15 @@ def worker(
     settings = get_settings()
     engine = make_engine(settings.database_url)
     huey = make_huey(settings)
-    make_job_system(huey, make_session_factory(engine))
+    system = make_job_system(huey, make_session_factory(engine))
+    if recover:
+        from app.jobs.recovery import recover_orphaned_runs
+
+        recovery = recover_orphaned_runs(system)
+        typer.echo(
+            f"recovered {len(recovery.interrupted_run_ids)} orphaned run(s), "
+            f"released {len(recovery.released_locks)} cell lock(s)"
+        )
     make_consumer(huey, workers=workers, worker_type=worker_type).run()
 
 
