@@ -219,3 +219,75 @@ def test_cli_writes_json_and_html(tmp_path):
     d = json.loads((tmp_path / "a.json").read_text())
     assert d["verdict"] == "none"
     assert (tmp_path / "a.html").stat().st_size > 10_000
+
+
+# --- compensated runs: the replay follows the recorded commands ------------------------------
+
+
+def _slowing_predictor(t, q, i):
+    """A smooth stand-in for the net (as in test_twin): slower when the current reads low, so
+    the compensator's command leaves the set speed during the approach."""
+    return np.asarray(deg_to_rad(4.0)) * (0.5 + 0.5 * np.tanh(3 * (i - 0.3))) + 0.0 * t + 0.0 * q
+
+
+def _compensated_case(plant, seed=4):
+    from app.core.control import PIDGains
+
+    return simulate_case(
+        plant,
+        [4.0, 4.0, 4.0],
+        [0.0, 60.0, 30.0],
+        seed=seed,
+        compensation=[True, True, False],
+        predictor=_slowing_predictor,
+        gains=PIDGains(kp=0.3, ki=1.0, kd=0.0),
+    )
+
+
+def test_replay_follows_the_recorded_commands_of_compensated_runs():
+    plant = PlantParams(**{**PLANT.__dict__, "current_noise_a": 0.0, "sensor_noise_counts": 0.0})
+    bundles = _compensated_case(plant)
+    runs = [run_data_from_bundle(b) for b in bundles]
+    assert runs[0].cmd_rad_s is not None and runs[2].cmd_rad_s is None  # only where they differ
+    v_set = float(deg_to_rad(4.0))
+    assert np.max(np.abs(runs[0].cmd_rad_s - v_set)) > 0.05 * v_set  # the compensator acted
+    base = {
+        "inertia_kg_m2": 7.5,
+        "coulomb_friction_nm": 12.0,
+        "viscous_friction_nm_s_per_rad": 40.0,
+        "torque_constant_nm_per_a": 24.0,
+        "contact_angle_rad": float(deg_to_rad(21.0)),
+        "stiffness_a_n": 9.0,
+        "stiffness_b_per_m": 215.0,
+        "sensor_gain_counts_per_n": 1800.0,
+        "stop_decel_rad_s2": 2.5,
+        "current_offset_a": 0.0,
+    }
+    for run, p in zip(runs, replay(runs, base, []), strict=True):
+        assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
+        assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
+        assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0
+    # without the commands the same runs are replayed at the set speed: a visible misfit
+    runs[0].cmd_rad_s = runs[0].cmd_k = None
+    blind = replay(runs[:1], base, [])[0]
+    assert np.max(np.abs(runs[0].q_rad - blind["position"])) > 1e-4
+
+
+def test_clean_compensated_case_says_none():
+    runs = [run_data_from_bundle(b) for b in _compensated_case(PLANT, seed=6)]
+    d = MismatchAnalyser().fit(runs).to_dict()
+    assert d["verdict"] == "none", d["effects"]
+    assert d["effects"] == []
+
+
+def test_a_compensated_run_without_recorded_commands_is_flagged():
+    bundles = _compensated_case(PLANT, seed=6)[:1]
+    run = run_data_from_bundle(bundles[0])
+    assert not run.commands_unknown
+    bundles[0].controller = None  # a bundle without controller.csv
+    blind = run_data_from_bundle(bundles[0])
+    assert blind.commands_unknown and blind.cmd_rad_s is None
+    a = MismatchAnalyser().fit([blind])
+    (warning,) = a.to_dict()["warnings"]
+    assert "run00" in warning and "controller.csv" in warning
+    assert "Warning:" in render_html(a)

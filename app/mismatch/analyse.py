@@ -413,6 +413,13 @@ class MismatchAnalyser:
             },
             "runs": [r.name for r in self.runs_],
             "seconds": self.seconds_,
+            "warnings": [
+                f"run {r.name}: compensation on but no recorded speed commands "
+                "(controller.csv v_cmd_deg_s); replayed at the set speed, so the compensator's "
+                "action can be mistaken for an effect"
+                for r in self.runs_
+                if r.commands_unknown
+            ],
         }
         if overlays:
             out["overlays"] = self.overlays()

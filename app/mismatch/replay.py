@@ -4,7 +4,9 @@ The twin's velocity servo is kinematic (the contact force does not enter q̈), a
 command's time known from run.json (the replay honours it, it never re-triggers) the joint
 motion has a closed form at the twin's 1 ms physics step:
 
-- before the stop: servo towards the set speed, acceleration-limited then geometric;
+- before the stop: servo towards the set speed, acceleration-limited then geometric — or, where
+  the recording's ``controller.csv`` shows commands that differ from the set speed (the
+  compensator, a driver clamp), towards each recorded command for its robot cycle;
 - from the stop command: servo towards 0 (accel-limited, then geometric) until braking starts
   (after the stop latency, 0 in the baseline), then constant deceleration a_stop to rest.
 
@@ -64,6 +66,15 @@ class RunData:
     n_steps: int = 0
     robot_k: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     sensor_k: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    #: recorded speed commands (rad/s) and the physics step each takes effect at; None when
+    #: the commands are the set speed (or unknown)
+    cmd_rad_s: np.ndarray | None = None
+    cmd_k: np.ndarray | None = None
+
+    @property
+    def commands_unknown(self) -> bool:
+        """A compensated run without recorded commands (replayed at the set speed)."""
+        return bool(self.meta.get("compensation")) and not self.meta.get("has_commands")
 
     def observed(self) -> dict[str, np.ndarray]:
         return {
@@ -94,6 +105,9 @@ def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -
     n_steps = int(np.rint(t[-1] / PHYSICS_DT_S)) + 1
     robot_k = np.clip(np.rint(t / PHYSICS_DT_S).astype(int), 0, n_steps - 1)
     sensor_k = np.clip(np.rint(st / PHYSICS_DT_S).astype(int), 0, n_steps - 1)
+    speed = float(deg_to_rad(m.speed_deg_s))
+    stop = None if m.stop_time_s is None else float(m.stop_time_s) - t0
+    cmd, cmd_k = _recorded_commands(bundle, t0, speed, stop, n_steps)
     return RunData(
         name=bundle.name,
         t_s=t,
@@ -102,18 +116,43 @@ def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -
         current_a=bundle.current_a(0).copy(),
         sensor_t_s=st,
         sensor_counts=dc - base,
-        speed_rad_s=float(deg_to_rad(m.speed_deg_s)),
+        speed_rad_s=speed,
         drift_a_per_s=m.drift_ma_s / 1000.0,
-        stop_time_s=None if m.stop_time_s is None else float(m.stop_time_s) - t0,
+        stop_time_s=stop,
         lever_arm_m=contact_lever_arm_m(tuple(m.pose_deg)),
         inertia_guess_kg_m2=joint1_inertia_kg_m2(tuple(m.pose_deg)),
         sensor_gain_cal_counts_per_n=gain,
         pose_deg=tuple(m.pose_deg),
-        meta={"compensation": m.compensation, "stop_current_a": m.stop_current_a},
+        meta={
+            "compensation": m.compensation,
+            "stop_current_a": m.stop_current_a,
+            "has_commands": bool(
+                bundle.controller is not None and "v_cmd_deg_s" in bundle.controller
+            ),
+        },
         n_steps=n_steps,
         robot_k=robot_k,
         sensor_k=sensor_k,
+        cmd_rad_s=cmd,
+        cmd_k=cmd_k,
     )
+
+
+def _recorded_commands(
+    bundle: RunBundle, t0: float, speed_rad_s: float, stop_s: float | None, n_steps: int
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The controller's recorded speed commands before the stop, when they are not simply the
+    set speed (compensation on, or a clamp): (rad/s, physics step of each)."""
+    ctrl = bundle.controller
+    if ctrl is None or "v_cmd_deg_s" not in ctrl or "timestamp" not in ctrl:
+        return None, None
+    t = np.asarray(ctrl["timestamp"], float) - t0
+    v = np.asarray(deg_to_rad(np.asarray(ctrl["v_cmd_deg_s"], float)), float)
+    before = t < (np.inf if stop_s is None else stop_s - 0.5 * PHYSICS_DT_S)
+    if not before.any() or np.max(np.abs(v[before] - speed_rad_s)) <= 1e-12:
+        return None, None
+    k = np.clip(np.rint(t[before] / PHYSICS_DT_S).astype(int), 0, n_steps)
+    return v[before], k
 
 
 # --------------------------------------------------------------------------------------------
@@ -178,15 +217,38 @@ def _servo_defaults(tau: float | None, accel: float | None) -> tuple[float, floa
     )
 
 
+def _commanded(run: RunData, n: int, tau: float, accel: float, dt: float) -> np.ndarray:
+    """q̇ at steps 0..n of the servo following the recorded commands (or the set speed)."""
+    if run.cmd_rad_s is None or run.cmd_k is None:
+        return _servo(0.0, run.speed_rad_s, n, tau, accel, dt)
+    starts = np.asarray(run.cmd_k, int)
+    targets = np.asarray(run.cmd_rad_s, float)
+    keep = starts < n
+    starts, targets = starts[keep], targets[keep]
+    if starts.size == 0 or starts[0] != 0:  # before the first command: the set speed
+        starts = np.concatenate(([0], starts))
+        targets = np.concatenate(([run.speed_rad_s], targets))
+    change = np.concatenate(([True], np.diff(targets) != 0))  # merge equal commands
+    starts, targets = starts[change], targets[change]
+    ends = np.concatenate((starts[1:], [n]))
+    pieces = []
+    qd = 0.0
+    for k0, k1, target in zip(starts, ends, targets, strict=True):
+        seg = _servo(qd, float(target), int(k1 - k0), tau, accel, dt)
+        pieces.append(seg[:-1])
+        qd = float(seg[-1])
+    pieces.append(np.array([qd]))
+    return np.concatenate(pieces)
+
+
 def _qd_profile(run: RunData, delay_steps: int, a_stop: float, tau: float, accel: float):
     n = run.n_steps
     dt = PHYSICS_DT_S
-    v = run.speed_rad_s
     if run.stop_time_s is None or run.stop_time_s / dt >= n:
-        return _servo(0.0, v, n, tau, accel, dt)
+        return _commanded(run, n, tau, accel, dt)
     ks = int(np.rint(run.stop_time_s / dt))
     kb = min(ks + delay_steps, n)
-    p1 = _servo(0.0, v, ks, tau, accel, dt)
+    p1 = _commanded(run, ks, tau, accel, dt)
     p2 = _servo(p1[-1], 0.0, kb - ks, tau, accel, dt)
     qd_b = p2[-1]
     j = np.arange(n - kb + 1, dtype=float)

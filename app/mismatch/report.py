@@ -110,6 +110,8 @@ def render_html(a: MismatchAnalyser, title: str = "Sim-vs-real mismatch") -> str
         f"<p class='v'>Verdict: <b>{html.escape(d['verdict'])}</b> — runs: "
         f"{html.escape(', '.join(d['runs']))}</p>",
     ]
+    for warning in d.get("warnings", []):
+        parts.append(f"<p style='color:#a00'><b>Warning:</b> {html.escape(warning)}</p>")
     if d["effects"]:
         parts.append("<h2>Named physics</h2>")
         for e in d["effects"]:

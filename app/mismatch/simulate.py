@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..bundles import RunBundle, bundle_from_arrays
+from ..core.control import PIDGains, VelocityPredictor
 from ..core.effects import Effect
 from ..core.geometry import PAPER_POSE_DEG
 from ..core.params import PlantParams, twin_device_calibration
@@ -34,8 +35,12 @@ def simulate_case(
     stop_current_a: float = 1.75,
     hold_s: float = HOLD_S,
     name_prefix: str = "run",
+    compensation: Sequence[bool] | None = None,
+    predictor: VelocityPredictor | None = None,
+    gains: PIDGains | None = None,
 ) -> list[RunBundle]:
-    """Run the twin (no compensation, stop on the measured current) and export each run.
+    """Run the twin (stop on the measured current; no compensation unless ``compensation``
+    says so per run, with ``predictor`` and ``gains``) and export each run.
 
     ``plant`` holds scalars (one plant for the case); runs start ``APPROACH_DEG`` before the
     contact angle. Effects are applied in the given order (contact effects: joint compliance
@@ -47,12 +52,14 @@ def simulate_case(
     cond = Conditions.paper_units(
         np.asarray(speeds_deg_s, float),
         np.asarray(drifts_ma_s, float),
-        compensation=np.zeros(n, bool),
+        compensation=np.zeros(n, bool) if compensation is None else np.asarray(compensation, bool),
         stop_threshold_a=stop_current_a,
         duration_s=case_duration_s(speeds_deg_s, hold_s),
         q0_rad=q0,
     )
-    batch = simulate(plant, cond, seed=seed, effects=list(effects))
+    batch = simulate(
+        plant, cond, seed=seed, effects=list(effects), predictor=predictor, gains=gains
+    )
     cal = twin_device_calibration(plant)
     pose = (float(rad_to_deg(q0)), *PAPER_POSE_DEG[1:])
     other_q = deg_to_rad(np.asarray(PAPER_POSE_DEG[1:], float))
@@ -73,7 +80,7 @@ def simulate_case(
                 sensor_raw=run.sensor_raw,
                 speed_deg_s=float(speeds_deg_s[i]),
                 drift_ma_s=float(drifts_ma_s[i]),
-                compensation=False,
+                compensation=bool(cond.compensation[i]),
                 stop_current_a=stop_current_a,
                 stop_signal="measured",
                 median_window=40,
@@ -88,7 +95,7 @@ def simulate_case(
                     "timestamp": run.t_s,
                     "current_meas_a": run.current_meas_a,
                     "current_filtered_a": run.current_filt_a,
-                    "v_pred_deg_s": np.zeros(m),
+                    "v_pred_deg_s": np.nan_to_num(rad_to_deg(run.v_pred_rad_s)),
                     "v_cmd_deg_s": rad_to_deg(run.v_cmd_rad_s),
                 },
                 name=f"{name_prefix}{i:02d}",
