@@ -1,7 +1,7 @@
 # Two set-up commands for a fresh machine (see README):
 #   make run   - create .venv, install, run the main job: the web service with the simulated
 #                robot and sensor on the embedded SQLite store (http://127.0.0.1:8000)
-#   make test  - create .venv, install with test extras, lint and run the tests
+#   make test  - create .venv, install with test + server extras, lint and run the tests
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -19,7 +19,7 @@ install: $(BIN)/python
 
 install-test: $(BIN)/python
 	$(BIN)/pip install torch==2.13.0
-	$(BIN)/pip install -e '.[test]'
+	$(BIN)/pip install -e '.[test,server]'
 
 run: install
 	$(BIN)/driftguard serve
