@@ -1,4 +1,5 @@
-"""Shared fixtures: throw-away PostgreSQL and Redis servers (127.0.0.1, free ports, temp dirs).
+"""Shared fixtures: a migrated SQLite session factory, and throw-away PostgreSQL and Redis
+servers (127.0.0.1, free ports, temp dirs).
 
 PostgreSQL: Debian's binaries (``/usr/lib/postgresql/<v>/bin``), a fresh cluster made by
 ``initdb`` (as the ``postgres`` user when the tests run as root: PostgreSQL refuses to run as
@@ -20,6 +21,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.settings import get_settings
+from app.storage.db import make_engine, make_session_factory, upgrade_database
 
 
 def free_port() -> int:
@@ -134,3 +139,13 @@ def redis_server_url() -> Iterator[str]:
     """URL of a throw-away redis-server (skips without one)."""
     with redis_server() as url:
         yield url
+
+
+@pytest.fixture
+def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
+    """A session factory on a fresh, migrated SQLite database in ``tmp_path``."""
+    settings = get_settings(data_dir=tmp_path)
+    upgrade_database(settings.database_url)
+    engine = make_engine(settings.database_url)
+    yield make_session_factory(engine)
+    engine.dispose()

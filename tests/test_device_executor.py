@@ -6,13 +6,11 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 from huey import MemoryHuey
-from sqlalchemy.orm import Session, sessionmaker
 
 from app.devices.config import FakeURRobotConfig, FDC2214SerialConfig, URRobotConfig
 from app.devices.stored_config import DeviceConfigError, robot_device, sensor_config
@@ -21,7 +19,7 @@ from app.jobs.campaigns import CampaignRequest
 from app.jobs.system import JobSystem, make_job_system
 from app.settings import get_settings
 from app.storage import repository as repo
-from app.storage.db import make_engine, make_session_factory, upgrade_database
+from app.storage.db import upgrade_database
 from app.web.app import create_app
 
 pytestmark = pytest.mark.timeout(120)
@@ -99,15 +97,6 @@ def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path
 
 
 # --- campaigns on the fake cell through the job system -------------------------------------
-
-
-@pytest.fixture
-def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    settings = get_settings(data_dir=tmp_path)
-    upgrade_database(settings.database_url)
-    engine = make_engine(settings.database_url)
-    yield make_session_factory(engine)
-    engine.dispose()
 
 
 def _campaign(factory, system: JobSystem, config: dict, drifts=(0.0, 90.0)) -> int:

@@ -49,6 +49,19 @@ PLANT = PlantParams(
     sensor_gain_counts_per_n=1800.0,
 )
 SPEEDS, DRIFTS = [2.0, 4.0, 6.0, 4.0], [0.0, 0.0, 30.0, 60.0]
+#: PLANT as the replay's baseline parameters
+PLANT_BASE = {
+    "inertia_kg_m2": 7.5,
+    "coulomb_friction_nm": 12.0,
+    "viscous_friction_nm_s_per_rad": 40.0,
+    "torque_constant_nm_per_a": 24.0,
+    "contact_angle_rad": float(deg_to_rad(21.0)),
+    "stiffness_a_n": 9.0,
+    "stiffness_b_per_m": 215.0,
+    "sensor_gain_counts_per_n": 1800.0,
+    "stop_decel_rad_s2": 2.5,
+    "current_offset_a": 0.0,
+}
 
 
 def _runs(effects=(), plant=PLANT, seed=3):
@@ -108,18 +121,7 @@ def test_replay_reproduces_the_twin_noise_free(eid):
             kw.update(stiffness_a_n=9.0, stiffness_b_per_m=215.0, lever_arm_m=plant.lever_arm_m)
         effects = [make_effect(eid, **kw)]
     runs = _runs(effects, plant=plant)
-    base = {
-        "inertia_kg_m2": 7.5,
-        "coulomb_friction_nm": 12.0,
-        "viscous_friction_nm_s_per_rad": 40.0,
-        "torque_constant_nm_per_a": 24.0,
-        "contact_angle_rad": float(deg_to_rad(21.0)),
-        "stiffness_a_n": 9.0,
-        "stiffness_b_per_m": 215.0,
-        "sensor_gain_counts_per_n": 1800.0,
-        "stop_decel_rad_s2": 2.5,
-        "current_offset_a": 0.0,
-    }
+    base = dict(PLANT_BASE)
     pred = replay(runs, base, [EffectTerm(eid, params)] if eid else [])
     for run, p in zip(runs, pred, strict=True):
         assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
@@ -251,18 +253,7 @@ def test_replay_follows_the_recorded_commands_of_compensated_runs():
     assert runs[0].cmd_rad_s is not None and runs[2].cmd_rad_s is None  # only where they differ
     v_set = float(deg_to_rad(4.0))
     assert np.max(np.abs(runs[0].cmd_rad_s - v_set)) > 0.05 * v_set  # the compensator acted
-    base = {
-        "inertia_kg_m2": 7.5,
-        "coulomb_friction_nm": 12.0,
-        "viscous_friction_nm_s_per_rad": 40.0,
-        "torque_constant_nm_per_a": 24.0,
-        "contact_angle_rad": float(deg_to_rad(21.0)),
-        "stiffness_a_n": 9.0,
-        "stiffness_b_per_m": 215.0,
-        "sensor_gain_counts_per_n": 1800.0,
-        "stop_decel_rad_s2": 2.5,
-        "current_offset_a": 0.0,
-    }
+    base = dict(PLANT_BASE)
     for run, p in zip(runs, replay(runs, base, []), strict=True):
         assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
         assert np.max(np.abs(run.current_a - p["current"])) < 1e-9

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 from huey import MemoryHuey
 from huey.exceptions import TaskLockedException
-from sqlalchemy.orm import Session, sessionmaker
 
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
@@ -28,15 +26,6 @@ REQ = CampaignRequest(
     repetitions=1,
     hold_s=1.0,
 )
-
-
-@pytest.fixture
-def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    settings = get_settings(data_dir=tmp_path)
-    upgrade_database(settings.database_url)
-    engine = make_engine(settings.database_url)
-    yield make_session_factory(engine)
-    engine.dispose()
 
 
 def _crashed_mid_run(factory, system) -> tuple[int, int]:

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 from huey import MemoryHuey, SqliteHuey
-from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.recording import RunRecording
 from app.jobs import campaigns as cj
@@ -19,7 +17,6 @@ from app.jobs.runner import execute_runs
 from app.jobs.system import JobSystem, make_job_system
 from app.settings import get_settings
 from app.storage import repository as repo
-from app.storage.db import make_engine, make_session_factory, upgrade_database
 
 REQ = CampaignRequest(
     name="q",
@@ -29,15 +26,6 @@ REQ = CampaignRequest(
     repetitions=1,
     hold_s=1.0,
 )
-
-
-@pytest.fixture
-def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    settings = get_settings(data_dir=tmp_path)
-    upgrade_database(settings.database_url)
-    engine = make_engine(settings.database_url)
-    yield make_session_factory(engine)
-    engine.dispose()
 
 
 @dataclass

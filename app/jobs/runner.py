@@ -212,14 +212,18 @@ def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_req
         )
         repo.append_run_log(s, run.id, f"{what}; all data kept, no verdict")
         return
+    _finish_scored(s, run.id, scored, deadline_misses=done.deadline_misses)
+
+
+def _finish_scored(s, run_id: int, scored: dict, *, deadline_misses: int = 0) -> None:
     repo.finish_run(
         s,
-        run.id,
+        run_id,
         stop_time_s=scored["stop_time_s"],
         stop_reason=scored["stop_reason"],
         metrics=scored["metrics"],
         verdict=scored["verdict"],
-        deadline_misses=done.deadline_misses,
+        deadline_misses=deadline_misses,
     )
 
 
@@ -235,14 +239,7 @@ def _store_result(system: JobSystem, campaign: Campaign, run: Run, rec, should_s
                 return
             scored = score_recording(rec, body_region=campaign.body_region)
             repo.save_series(s, run.id, recording_channels(rec), replace=True)
-            repo.finish_run(
-                s,
-                run.id,
-                stop_time_s=scored["stop_time_s"],
-                stop_reason=scored["stop_reason"],
-                metrics=scored["metrics"],
-                verdict=scored["verdict"],
-            )
+            _finish_scored(s, run.id, scored)
         except Exception as exc:
             try:
                 repo.fail_run(s, run.id, _error_text(exc))
