@@ -18,9 +18,11 @@ channel                            units      time axis    source
 
 Uploaded bundles also store every other column (``robot.actual_q_1`` …, extra RTDE columns,
 ``sensor.<extra>``) and keep ``run.json`` in the run's ``conditions["bundle"]``, so that a
-download gives back the uploaded files byte for byte. Derived channels (computed on read, not
-stored): ``derived.force_n`` and ``derived.deformation_mm`` from ``sensor.raw`` through the
-run's calibration.
+download gives back every uploaded column and key with its values bit for bit (the CSV files
+are rewritten in the canonical form: ``\n`` line ends, whole-number columns written as
+integers — a ``record.py`` file's CRLF and ``0.0`` do not survive). Derived channels
+(computed on read, not stored): ``derived.force_n`` and ``derived.deformation_mm`` from
+``sensor.raw`` through the run's calibration.
 """
 
 from __future__ import annotations
