@@ -119,7 +119,7 @@ def _runs(factory, cid: int):
         return repo.list_runs(s, campaign_id=cid).items
 
 
-def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory) -> None:
+def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory, tmp_path) -> None:
     system = make_job_system(MemoryHuey(immediate=True), factory)
     assert system.executors["fake-ur"].physical
     cid = _campaign(factory, system, {"model": "cb3"})
@@ -140,6 +140,13 @@ def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory) -> None:
         assert {"robot.actual_current_0", "controller.current_meas_a", "sensor.raw"} <= channels
     slow, fast = (r.metrics["peak_force_n"] for r in runs)
     assert 30.0 < slow < fast < 120.0  # 90 mA/s of drift stops later: more force
+    assert runs[0].conditions["cycle_s"] == pytest.approx(0.008)  # the robot's, not the plan's
+    settings = get_settings(data_dir=tmp_path)
+    with TestClient(create_app(settings, immediate_queue=True)) as client:
+        page = client.get(f"/runs/{runs[0].id}")
+    assert page.status_code == 200
+    assert 'id="executor-stop">current_threshold' in page.text
+    assert "8.0 ms × " in page.text and "Real-time scheduling" in page.text
 
 
 def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_but_no_verdict(factory) -> None:

@@ -188,11 +188,12 @@ def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_req
     rec = done.recording
     scored = score_recording(rec, body_region=campaign.body_region)
     repo.save_series(s, run.id, recording_channels(rec), replace=True)
-    repo.update_run_conditions(
-        s,
-        run.id,
-        {"executor": {"stop_reason": done.stop_reason, "message": done.message, **done.timing}},
-    )
+    executed = {
+        "executor": {"stop_reason": done.stop_reason, "message": done.message, **done.timing}
+    }
+    if "cycle_ms" in done.timing:  # the robot's cycle, not the plan's
+        executed["cycle_s"] = float(done.timing["cycle_ms"]) / 1e3
+    repo.update_run_conditions(s, run.id, executed)
     if done.safety_stop or stop_requested:
         reason = done.stop_reason or "operator_stop"
         if done.safety_stop:
