@@ -4,10 +4,12 @@ stored with their data."""
 
 from __future__ import annotations
 
+import io
 import threading
 import time
 from pathlib import Path
 
+import pypdf
 import pytest
 from fastapi.testclient import TestClient
 from huey import MemoryHuey
@@ -144,9 +146,15 @@ def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory, tmp_path
     settings = get_settings(data_dir=tmp_path)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
         page = client.get(f"/runs/{runs[0].id}")
+        pdf = client.get(f"/api/v1/runs/{runs[0].id}/report.pdf")
     assert page.status_code == 200
     assert 'id="executor-stop">current_threshold' in page.text
     assert "8.0 ms × " in page.text and "Real-time scheduling" in page.text
+    assert pdf.status_code == 200
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(io.BytesIO(pdf.content)).pages)
+    assert "Real-time execution on the cell" in text
+    assert "Executor stop current_threshold" in text
+    assert f"Deadline misses {runs[0].deadline_misses}" in text
 
 
 def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_but_no_verdict(factory) -> None:

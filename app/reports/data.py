@@ -96,6 +96,9 @@ class RunSummary:
     started_at: float | None
     finished_at: float | None
     error: str | None = None
+    deadline_misses: int = 0
+    executor: dict[str, Any] | None = None
+    """The real-time executor's account of a physical run (stop reason, timing), if any."""
 
 
 @dataclass(frozen=True)

@@ -301,6 +301,8 @@ def run_summary(r: Run) -> RunSummary:
         started_at=r.started_at,
         finished_at=r.finished_at,
         error=err.splitlines()[-1][:500] if err else None,
+        deadline_misses=int(r.deadline_misses),
+        executor=r.conditions.get("executor"),
     )
 
 

@@ -886,6 +886,40 @@ def _run_table(pdf: _Doc, runs: Sequence[RunSummary]) -> None:
     )
 
 
+def _executor_detail(pdf: _Doc, r: RunSummary) -> None:
+    ex = r.executor or {}
+    rt = ex.get("realtime") or {}
+    if rt.get("fifo"):
+        sched = f"SCHED_FIFO, priority {rt.get('priority')}"
+    elif rt:
+        sched = f"requested, not granted ({rt.get('message', '')})"
+    else:
+        sched = "normal scheduling"
+    stop = ex.get("stop_reason") or "none"
+    if ex.get("message"):
+        stop += f" ({ex['message']})"
+    pdf.subsection("Real-time execution on the cell")
+    pdf.kv(
+        [
+            ("Executor stop", stop),
+            ("Cycle", f"{num(ex.get('cycle_ms'), 1, 'ms')} × {ex.get('cycles', DASH)} cycles"),
+            ("Deadline misses", str(r.deadline_misses)),
+            (
+                "State jitter p50 / p99 / max",
+                f"{num(ex.get('jitter_p50_ms'), 3)} / {num(ex.get('jitter_p99_ms'), 3)} / "
+                f"{num(ex.get('jitter_max_ms'), 3, 'ms')}",
+            ),
+            (
+                "Processing p99 / max",
+                f"{num(ex.get('processing_p99_ms'), 3)} / "
+                f"{num(ex.get('processing_max_ms'), 3, 'ms')}",
+            ),
+            ("Speed commands clamped by the driver", str(ex.get("commands_clamped", DASH))),
+            ("Scheduling", sched),
+        ]
+    )
+
+
 def _run_detail(pdf: _Doc, r: RunSummary) -> None:
     m = r.metrics or {}
     v = r.verdict or {}
@@ -918,6 +952,8 @@ def _run_detail(pdf: _Doc, r: RunSummary) -> None:
             ("Run duration", num(m.get("run_duration_s"), 2, "s")),
         ]
     )
+    if r.executor:
+        _executor_detail(pdf, r)
     pdf.subsection("Verdict")
     qs_n, qs_p = _margin_cell(
         v.get("quasi_static_margin_n"), v.get("quasi_static_limit_n"), units=True
