@@ -218,3 +218,23 @@ def test_a_failing_stop_check_stops_rather_than_going_on_blind() -> None:
 
     with _stop_poller(broken, 7, 0.002) as stop:
         assert stop.wait(1.0)
+
+
+def test_a_running_physical_run_offers_stop_the_robot(factory, tmp_path: Path) -> None:
+    from app.storage.records import RunSpec as StoredRunSpec
+
+    settings = get_settings(data_dir=tmp_path)
+    with factory() as s:
+        camp = repo.create_campaign(s, name="cell", body_region="forearm")
+        phys, sim = repo.create_runs(
+            s,
+            camp.id,
+            [StoredRunSpec(4.0, 0.0, False, physical=True), StoredRunSpec(4.0, 0.0, False)],
+        )
+        repo.start_run(s, phys.id, device_cell_id="robot-1")
+        repo.start_run(s, sim.id)
+    with TestClient(create_app(settings, immediate_queue=True)) as client:
+        physical_page = client.get(f"/runs/{phys.id}").text
+        sim_page = client.get(f"/runs/{sim.id}").text
+    assert 'id="stop-run"' in physical_page and "STOP the robot" in physical_page
+    assert 'id="stop-run"' not in sim_page and "Cancel run" in sim_page
