@@ -5,8 +5,11 @@ The runner hands a physical backend one run at a time under the cell's lock. For
 executor builds the devices from their stored configs (:mod:`app.devices.stored_config`),
 connects, executes in real time and disconnects — whatever happens, the devices are closed
 (the driver stops the arm first). An operator STOP (``/runs/{id}/cancel`` or the campaign's
-cancel, seen through ``should_stop``) is polled by a helper thread once per robot cycle and
-reaches the loop as an Event, so it takes effect within one cycle of being seen.
+cancel, seen through ``should_stop``) is polled by a helper thread every robot cycle, but not
+more often than every ``MIN_STOP_POLL_S`` (one check is a database read of ≈ 0.4 ms that holds
+the GIL; at 500 Hz every cycle would load the real-time loop), and reaches the loop as an Event:
+it takes effect at the first cycle after it is seen — within 8 ms + one cycle on a CB3, 4 ms +
+one cycle on an e-Series, after the STOP is stored.
 
 The result is an :class:`ExecutedRun`: the recording plus what the executor knows and the
 recording does not — the stop reason (``current_threshold`` or a fail-safe), its message, the
@@ -51,6 +54,9 @@ def executed_run(res: ExecutorResult) -> ExecutedRun:
         timing,
     )
 
+
+MIN_STOP_POLL_S = 0.004
+"""Shortest operator-stop poll period, s."""
 
 CellOpener = Callable[[RobotDevice, Device | None], contextlib.AbstractContextManager]
 
@@ -130,7 +136,7 @@ class DeviceExecutor:
     physical: bool = True
     open_cell: CellOpener = open_device_cell
     stop_poll_s: float | None = None
-    """Operator-stop poll period, s (None: one robot cycle)."""
+    """Operator-stop poll period, s (None: one robot cycle, at least ``MIN_STOP_POLL_S``)."""
 
     def execute(self, request: BatchRequest) -> list[ExecutedRun]:
         if request.robot_device is None:
@@ -145,7 +151,7 @@ class DeviceExecutor:
             **robot_dev.executor,
         )
         with self.open_cell(robot_dev, request.sensor_device) as (robot, sensor):
-            period = self.stop_poll_s or robot.cycle_s
+            period = self.stop_poll_s or max(robot.cycle_s, MIN_STOP_POLL_S)
             with _stop_poller(request.should_stop, run.id, period) as stop:
                 executor = RunExecutor(
                     robot,
