@@ -238,3 +238,58 @@ def test_a_running_physical_run_offers_stop_the_robot(factory, tmp_path: Path) -
         sim_page = client.get(f"/runs/{sim.id}").text
     assert 'id="stop-run"' in physical_page and "STOP the robot" in physical_page
     assert 'id="stop-run"' not in sim_page and "Cancel run" in sim_page
+
+
+@pytest.mark.parametrize(
+    ("robot_backend", "robot_config", "sensor_backend", "field", "says"),
+    [
+        ("ur", {"host": "192.168.10.2"}, None, "sensor_device_id", "needs a hardware sensor"),
+        ("ur", {"host": "192.168.10.2"}, "sim", "sensor_device_id", "got 'sim'"),
+        ("fake-ur", {}, "fdc2214", "sensor_device_id", "reads its own fake FDC2214 bridge"),
+        ("ur", {"hots": "x"}, "fdc2214", "robot_device_id", "unknown key(s) 'hots'"),
+    ],
+)
+def test_a_campaign_on_an_unusable_cell_is_refused_naming_the_field(
+    factory, robot_backend, robot_config, sensor_backend, field, says
+) -> None:
+    with factory() as s:
+        robot = repo.create_device(
+            s, kind="robot", name="r", backend=robot_backend, config=robot_config
+        )
+        sensor = None
+        if sensor_backend is not None:
+            config = {"port": "/dev/ttyACM0"} if sensor_backend == "fdc2214" else {}
+            sensor = repo.create_device(
+                s, kind="sensor", name="s", backend=sensor_backend, config=config
+            )
+        req = CampaignRequest(
+            name="cell",
+            preset="custom",
+            speeds_deg_s=(4.0,),
+            drifts_ma_s=(0.0,),
+            repetitions=1,
+            robot_device_id=robot.id,
+            sensor_device_id=None if sensor is None else sensor.id,
+        )
+        with pytest.raises(cj.PlanError) as info:
+            cj.create_campaign(s, req)
+        assert info.value.field == field
+        assert says in info.value.detail
+        assert repo.list_campaigns(s).total == 0  # nothing half-written
+
+
+def test_a_fake_ur_cell_accepts_the_twins_sensor_device(factory) -> None:
+    with factory() as s:
+        robot = repo.create_device(s, kind="robot", name="r", backend="fake-ur", config={})
+        sensor = repo.create_device(s, kind="sensor", name="s", backend="sim", config={})
+        req = CampaignRequest(
+            name="cell",
+            preset="custom",
+            speeds_deg_s=(4.0,),
+            drifts_ma_s=(0.0,),
+            repetitions=1,
+            robot_device_id=robot.id,
+            sensor_device_id=sensor.id,
+        )
+        camp = cj.create_campaign(s, req)
+        assert all(r.physical for r in repo.list_runs(s, campaign_id=camp.id).items)

@@ -158,6 +158,34 @@ def sensor_config(backend: str, config: Mapping[str, Any] | None) -> Any:
     return _validate(cls, cfg, backend)
 
 
+FAKE_UR_SENSOR_BACKENDS = frozenset({"fake-bridge", "sim"})
+"""Sensor devices that may stand for a fake-ur robot's own fake bridge (the twin's sensor)."""
+
+
+def check_cell(
+    robot_backend: str, robot_config: Mapping[str, Any] | None, sensor_backend: str | None
+) -> None:
+    """Check that a robot and a sensor device form a cell the executor can run.
+
+    Raises:
+        DeviceConfigError: the robot's config is invalid, or the sensor does not fit it.
+    """
+    robot_device(robot_backend, robot_config)
+    if robot_backend == "fake-ur":
+        if sensor_backend is not None and sensor_backend not in FAKE_UR_SENSOR_BACKENDS:
+            raise DeviceConfigError(
+                f"a fake-ur robot reads its own fake FDC2214 bridge; the sensor device must be "
+                f"none or one of {', '.join(sorted(FAKE_UR_SENSOR_BACKENDS))}, "
+                f"not {sensor_backend!r}"
+            )
+    elif sensor_backend not in SENSOR_BACKENDS:
+        raise DeviceConfigError(
+            f"a {robot_backend!r} robot needs a hardware sensor device "
+            f"({', '.join(sorted(SENSOR_BACKENDS))}), got "
+            f"{'none' if sensor_backend is None else repr(sensor_backend)}"
+        )
+
+
 def validate_device(kind: str, backend: str, config: Mapping[str, Any] | None) -> None:
     """Check a device before it is stored: hardware backends must have a valid config; other
     backends (``"sim"``, names a later driver will claim) are accepted as they are.

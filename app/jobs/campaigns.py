@@ -40,6 +40,7 @@ from app.campaigns import (
     REPETITIONS,
 )
 from app.core.params import twin_device_calibration
+from app.devices.stored_config import ROBOT_BACKENDS, DeviceConfigError, check_cell, robot_device
 from app.jobs.recordings import calibration_to_conditions
 from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS
 from app.storage import repository as repo
@@ -227,6 +228,16 @@ def create_campaign(session: Session, req: CampaignRequest) -> Campaign:
     if req.preset == PRESET_CUSTOM and any(req.compensation) and req.model_id is None:
         raise PlanError("model_id", "compensated runs need a velocity model")
     physical = robot is not None and robot.backend != "sim"
+    if robot is not None and robot.backend in ROBOT_BACKENDS:
+        sensor = _device(session, req.sensor_device_id, "sensor", "sensor_device_id")
+        try:
+            robot_device(robot.backend, robot.config)
+        except DeviceConfigError as exc:
+            raise PlanError("robot_device_id", str(exc)) from None
+        try:
+            check_cell(robot.backend, robot.config, None if sensor is None else sensor.backend)
+        except DeviceConfigError as exc:
+            raise PlanError("sensor_device_id", str(exc)) from None
     calibration = _sensor_calibration(session, req.sensor_device_id)
     specs = plan_runs(req, calibration=calibration, physical=physical)
     stages = PAPER_STAGES if req.preset == PRESET_PAPER else CUSTOM_STAGES

@@ -31,7 +31,12 @@ from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
 from app.devices.executor import ExecutorResult, ExecutorSettings, RunExecutor
-from app.devices.stored_config import RobotDevice, robot_device, sensor_config
+from app.devices.stored_config import (
+    FAKE_UR_SENSOR_BACKENDS,
+    RobotDevice,
+    robot_device,
+    sensor_config,
+)
 from app.jobs.executors import BatchRequest, ExecutedRun
 from app.storage.records import Device, Run
 
@@ -68,14 +73,14 @@ def open_device_cell(
     """Connect the robot and open the sensor of a stored cell; close both afterwards.
 
     A ``fake-ur`` robot brings its own fake FDC2214 bridge (a sensor device, if the campaign
-    names one, must then be a ``fake-bridge`` placeholder); a ``ur`` robot needs an
-    ``fdc2214`` sensor device.
+    names one, must stand for it: ``fake-bridge`` or the twin's ``sim``); a ``ur`` robot needs
+    an ``fdc2214`` sensor device (:func:`~app.devices.stored_config.check_cell`).
     """
     if isinstance(robot.config, FakeURRobotConfig):
-        if sensor is not None and sensor.backend != "fake-bridge":
+        if sensor is not None and sensor.backend not in FAKE_UR_SENSOR_BACKENDS:
             raise ValueError(
                 f"sensor device {sensor.id} ({sensor.backend!r}): a fake-ur robot reads its own "
-                "fake bridge; use no sensor device or one with backend 'fake-bridge'"
+                f"fake bridge; use no sensor device or one of {sorted(FAKE_UR_SENSOR_BACKENDS)}"
             )
         with fake_cell(robot.config) as cell:
             yield cell
