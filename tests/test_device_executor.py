@@ -63,7 +63,8 @@ def test_stored_configs_build_the_typed_driver_configs() -> None:
         ),
         ("ur", {"host": "x", "limits": {"max_accel_rad_s2": -1}}, "max_accel_rad_s2 must be"),
         ("ur", {"host": "x", "executor": {"hold_s": 3}}, "config.executor.hold_s"),
-        ("ur", {"host": "x", "executor": {"state_timeout_cycles": 50}}, "less than or equal to 3"),
+        ("ur", {"host": "x", "executor": {"state_timeout_cycles": 4}}, "at most 3 on a real robot"),
+        ("fake-ur", {"executor": {"state_timeout_cycles": 51}}, "less than or equal to 50"),
         ("ur", {"host": "x", "executor": {"realtime": "maybe"}}, "config.executor.realtime"),
         ("fake-ur", {"fake_bridge": False}, "config.fake_bridge"),
         ("fake-ur", {"faults": {"explode": True}}, "config.faults: unknown key(s) 'explode'"),
@@ -101,7 +102,13 @@ def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path
 # --- campaigns on the fake cell through the job system -------------------------------------
 
 
+#: a fake cell on a loaded 2-core test machine: the host can stall a process for > 3 cycles
+#: (see benchmarks/machine_floor.py), which would end a run with state_timeout by chance
+TOLERANT = {"executor": {"state_timeout_cycles": 12}}
+
+
 def _campaign(factory, system: JobSystem, config: dict, drifts=(0.0, 90.0)) -> int:
+    config = {**TOLERANT, **config}
     with factory() as s:
         robot = repo.create_device(s, kind="robot", name="fake", backend="fake-ur", config=config)
         req = CampaignRequest(

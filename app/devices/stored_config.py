@@ -9,7 +9,8 @@ twin runs batched, not through the executor).
 
 Besides its driver's fields a robot's config may hold an ``"executor"`` object with
 :class:`~app.devices.executor.ExecutorSettings` fields that belong to the cell, not to a run
-(:class:`CellExecutorOptions`: ``realtime``, ``state_timeout_cycles`` — at most the issue's 3 —,
+(:class:`CellExecutorOptions`: ``realtime``, ``state_timeout_cycles`` — at most 3 on a ``ur``
+robot, the issue's fail-safe; a fake-ur cell may wait longer on a loaded test machine —,
 ``max_duration_s``, ``fault_decel_rad_s2``, ``after_fault_record_s``, ``first_state_timeout_s``,
 ``settle_cycles``).
 """
@@ -32,13 +33,17 @@ SENSOR_BACKENDS: dict[str, type] = {"fdc2214": FDC2214SerialConfig}
 """Sensor backends, by stored backend name."""
 
 
+REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES = 3.0
+"""A ``ur`` robot's state timeout may not exceed this many cycles (the issue's fail-safe)."""
+
+
 class CellExecutorOptions(BaseModel):
     """ExecutorSettings fields a robot device's ``"executor"`` object may set (SI)."""
 
     model_config = ConfigDict(extra="forbid")
 
     realtime: bool = False
-    state_timeout_cycles: float = Field(default=3.0, gt=0, le=3.0)
+    state_timeout_cycles: float = Field(default=3.0, gt=0, le=50.0)
     max_duration_s: float = Field(default=60.0, gt=0)
     fault_decel_rad_s2: float = Field(default=4.0, gt=0)
     after_fault_record_s: float = Field(default=0.3, ge=0)
@@ -125,6 +130,12 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
         raise DeviceConfigError(
             f"{backend} device {_loc(('executor', *first['loc']))}: {first['msg']}"
         ) from exc
+    if backend == "ur" and options.state_timeout_cycles > REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:
+        raise DeviceConfigError(
+            f"{backend} device config.executor.state_timeout_cycles: at most "
+            f"{REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:g} on a real robot (no state for 3 cycles must "
+            f"stop it); longer timeouts are for fake-ur cells on loaded test machines only"
+        )
     if isinstance(cfg.get("limits"), Mapping):
         _check_keys(cfg["limits"], _fields(RobotLimits), f"{backend} device config.limits")
     cls = ROBOT_BACKENDS[backend]
