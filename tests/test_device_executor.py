@@ -9,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pypdf
 import pytest
 from fastapi.testclient import TestClient
@@ -207,14 +208,24 @@ def test_operator_stop_while_running_keeps_the_data(factory) -> None:
         assert repo.list_series(s, run.id)
 
 
-def test_the_stop_poller_sets_its_event_within_a_poll_period() -> None:
+def test_the_stop_poller_checks_every_period_and_sets_its_event_at_the_first_true() -> None:
     from app.jobs.device_executor import _stop_poller
 
-    flip_at = time.monotonic() + 0.2
-    with _stop_poller(lambda run_id: time.monotonic() >= flip_at, 7, 0.002) as stop:
-        assert stop.wait(2.0)
-        seen = time.monotonic()
-    assert seen - flip_at < 0.002 + 0.02  # one poll period (+ scheduling slack)
+    calls: list[float] = []
+
+    def should_stop(run_id: int) -> bool:
+        assert run_id == 7
+        calls.append(time.monotonic())
+        return len(calls) == 50
+
+    started = time.monotonic()
+    with _stop_poller(should_stop, 7, 0.002) as stop:
+        assert stop.wait(10.0)
+        time.sleep(0.02)
+    assert len(calls) == 50  # stops polling once set
+    assert calls[-1] - started >= 50 * 0.002 - 1e-3  # never faster than the period
+    gaps = np.diff(calls)
+    assert np.median(gaps) < 0.01  # polled every few ms, not every second
 
 
 def test_a_failing_stop_check_stops_rather_than_going_on_blind() -> None:

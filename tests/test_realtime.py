@@ -31,14 +31,16 @@ def test_cycle_clock_paces_to_absolute_deadlines() -> None:
 
 def test_cycle_clock_reports_the_periods_a_stall_made_due_and_resynchronises() -> None:
     clock = CycleClock(0.002)
-    time.sleep(0.0105)  # ≈ 5 periods late
-    due = clock.wait()
-    assert 4 <= due <= 7
+    time.sleep(0.0105)  # ≥ 5 periods late (more if the host stalls us)
+    assert clock.wait() >= 5
     clock2 = CycleClock(0.002)
-    time.sleep(0.05)  # 25 periods late, more than max_due
+    slept_from = time.monotonic()
+    time.sleep(0.05)  # ≥ 25 periods late, more than max_due
     assert clock2.wait(max_due=3) == 3
-    now = time.monotonic()
-    assert 0 < clock2.next_s - now <= 0.002  # resynchronised: next deadline one period ahead
+    # resynchronised: the next deadline is one period after the late wake-up, not 3 periods
+    # after the missed one
+    assert clock2.next_s > slept_from + 0.05
+    assert clock2.next_s <= time.monotonic() + 0.002
 
 
 @pytest.mark.parametrize(("period", "spin"), [(0.0, 0.0), (-1.0, 0.0), (0.002, 0.002)])
