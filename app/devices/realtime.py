@@ -21,13 +21,13 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import dataclasses
 import gc
 import logging
 import os
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ REALTIME_SWITCH_INTERVAL_S = 2e-4
 thread that wakes for its cycle would wait up to that long for a busy thread to yield)."""
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class RealtimeStatus:
     """What :func:`enter_realtime` achieved for the calling thread."""
 
@@ -51,12 +51,7 @@ class RealtimeStatus:
     message: str = ""
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "fifo": self.fifo,
-            "priority": self.priority,
-            "timer_slack_ns": self.timer_slack_ns,
-            "message": self.message,
-        }
+        return dataclasses.asdict(self)
 
 
 def _set_timer_slack(ns: int) -> bool:

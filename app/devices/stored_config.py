@@ -93,14 +93,17 @@ def _check_keys(config: Mapping[str, Any], allowed: set[str] | frozenset[str], w
         )
 
 
-def _validate(cls: type, config: Mapping[str, Any], backend: str) -> Any:
+def _validate(
+    cls: type, config: Mapping[str, Any], backend: str, under: tuple[str, ...] = ()
+) -> Any:
+    """``config`` as a ``cls``; errors name the field, below ``config.<under>``."""
     try:
         return TypeAdapter(cls).validate_python(dict(config))
     except ValidationError as exc:
         first = exc.errors()[0]
         more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
         raise DeviceConfigError(
-            f"{backend} device {_loc(first['loc'])}: {first['msg']}{more}"
+            f"{backend} device {_loc((*under, *first['loc']))}: {first['msg']}{more}"
         ) from exc
 
 
@@ -123,13 +126,7 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
     executor = cfg.pop("executor", None) or {}
     if not isinstance(executor, Mapping):
         raise DeviceConfigError(f"{backend} device config.executor: must be an object")
-    try:
-        options = CellExecutorOptions.model_validate(executor)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        raise DeviceConfigError(
-            f"{backend} device {_loc(('executor', *first['loc']))}: {first['msg']}"
-        ) from exc
+    options = _validate(CellExecutorOptions, executor, backend, under=("executor",))
     if backend == "ur" and options.state_timeout_cycles > REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:
         raise DeviceConfigError(
             f"{backend} device config.executor.state_timeout_cycles: at most "
@@ -173,15 +170,13 @@ FAKE_UR_SENSOR_BACKENDS = frozenset({"fake-bridge", "sim"})
 """Sensor devices that may stand for a fake-ur robot's own fake bridge (the twin's sensor)."""
 
 
-def check_cell(
-    robot_backend: str, robot_config: Mapping[str, Any] | None, sensor_backend: str | None
-) -> None:
-    """Check that a robot and a sensor device form a cell the executor can run.
+def check_cell(robot_backend: str, sensor_backend: str | None) -> None:
+    """Check that a robot backend and a sensor device's backend form a cell the executor
+    can run (the robot's config is :func:`robot_device`'s business).
 
     Raises:
-        DeviceConfigError: the robot's config is invalid, or the sensor does not fit it.
+        DeviceConfigError: the sensor does not fit the robot.
     """
-    robot_device(robot_backend, robot_config)
     if robot_backend == "fake-ur":
         if sensor_backend is not None and sensor_backend not in FAKE_UR_SENSOR_BACKENDS:
             raise DeviceConfigError(

@@ -235,7 +235,7 @@ def create_campaign(session: Session, req: CampaignRequest) -> Campaign:
         except DeviceConfigError as exc:
             raise PlanError("robot_device_id", str(exc)) from None
         try:
-            check_cell(robot.backend, robot.config, None if sensor is None else sensor.backend)
+            check_cell(robot.backend, None if sensor is None else sensor.backend)
         except DeviceConfigError as exc:
             raise PlanError("sensor_device_id", str(exc)) from None
     calibration = _sensor_calibration(session, req.sensor_device_id)

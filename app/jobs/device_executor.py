@@ -31,12 +31,7 @@ from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
 from app.devices.executor import ExecutorResult, ExecutorSettings, RunExecutor
-from app.devices.stored_config import (
-    FAKE_UR_SENSOR_BACKENDS,
-    RobotDevice,
-    robot_device,
-    sensor_config,
-)
+from app.devices.stored_config import RobotDevice, check_cell, robot_device, sensor_config
 from app.jobs.executors import BatchRequest, ExecutedRun
 from app.storage.records import Device, Run
 
@@ -76,17 +71,12 @@ def open_device_cell(
     names one, must stand for it: ``fake-bridge`` or the twin's ``sim``); a ``ur`` robot needs
     an ``fdc2214`` sensor device (:func:`~app.devices.stored_config.check_cell`).
     """
+    check_cell(robot.backend, None if sensor is None else sensor.backend)
     if isinstance(robot.config, FakeURRobotConfig):
-        if sensor is not None and sensor.backend not in FAKE_UR_SENSOR_BACKENDS:
-            raise ValueError(
-                f"sensor device {sensor.id} ({sensor.backend!r}): a fake-ur robot reads its own "
-                f"fake bridge; use no sensor device or one of {sorted(FAKE_UR_SENSOR_BACKENDS)}"
-            )
         with fake_cell(robot.config) as cell:
             yield cell
         return
-    if sensor is None:
-        raise ValueError("a 'ur' robot cell needs a sensor device (backend 'fdc2214')")
+    assert sensor is not None  # check_cell: a 'ur' robot has a hardware sensor
     scfg = sensor_config(sensor.backend, sensor.config)
     with make_robot(robot.config) as r, make_sensor(scfg) as s:
         yield r, s

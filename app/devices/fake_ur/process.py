@@ -16,7 +16,6 @@ import json
 import logging
 import multiprocessing as mp
 import socket
-import sys
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from types import TracebackType
@@ -27,7 +26,6 @@ import numpy as np
 from app.devices.fake_ur.plant import FakeURPlant
 from app.devices.fake_ur.server import FakeURController, FaultConfig, Model
 from app.devices.fdc2214.fake_bridge import FakeBridge
-from app.devices.realtime import REALTIME_SWITCH_INTERVAL_S
 
 log = logging.getLogger(__name__)
 
@@ -55,9 +53,6 @@ def send_control_command(host: str, port: int, line: str, timeout: float = 2.0) 
 
 def _child_main(conn: Connection, stop_event: Any, kwargs: dict[str, Any]) -> None:
     logging.basicConfig(level=kwargs.pop("log_level", logging.WARNING))
-    if kwargs.get("realtime"):
-        # the clock thread must get the GIL back within a fraction of its 2 ms tick
-        sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
     bridge_kwargs = kwargs.pop("bridge_kwargs", None)
     bridge: FakeBridge | None = None
     try:
@@ -100,7 +95,7 @@ class FakeURProcess:
         fake_bridge: the child also runs the FDC2214 fake bridge on a pty, fed by the plant's
             contact force (twin plant); its path is :attr:`bridge_port` after start().
         bridge_kwargs: keyword arguments of that FakeBridge (e.g. ``latency_mean_s``).
-        realtime: the child's clock and sender threads run ``SCHED_FIFO`` where permitted
+        realtime: the child's clock and flusher threads run ``SCHED_FIFO`` where permitted
             (see :class:`~app.devices.fake_ur.server.FakeURController`).
         faults: initial faults.
         start_timeout_s: how long to wait for the child to bind its ports, s.

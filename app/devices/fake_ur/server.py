@@ -285,8 +285,6 @@ class _RTDEConnection:
             pass
         self.sock.close()
         self._wake.set()
-        with self.controller._tick_cond:
-            self.controller._tick_cond.notify_all()
 
     def send(self, data: bytes) -> bool:
         """Send bytes under the connection's send lock; closes the connection on failure."""
@@ -300,13 +298,8 @@ class _RTDEConnection:
         if self.closed.is_set():
             return False
         if not self._backlog:
-            try:
-                n = _write_nowait(self.sock, data)
-            except BlockingIOError:
-                n = 0
-            except OSError as exc:
-                log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
-                self.close()
+            n = self._write_nowait(data)
+            if n is None:
                 return False
             if n == len(data):
                 return True
@@ -318,6 +311,20 @@ class _RTDEConnection:
             return False
         self._wake.set()
         return True
+
+    def _write_nowait(self, data: bytes | bytearray) -> int | None:
+        """Write what the socket takes now: bytes written (0 if none), None when the
+        connection failed (it is then closed). Not ``sock.send``: on a socket with a timeout
+        CPython waits for writability before sending, whatever the flags; the descriptor itself
+        is non-blocking in that mode."""
+        try:
+            return os.write(self.sock.fileno(), data)
+        except BlockingIOError:
+            return 0
+        except OSError as exc:
+            log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
+            self.close()
+            return None
 
     def _drop_slow_client(self) -> None:
         log.warning("RTDE %s: client does not read its data (%d B queued); closing",
@@ -331,13 +338,8 @@ class _RTDEConnection:
             with self.send_lock:
                 if not self._backlog:
                     return
-                try:
-                    n = _write_nowait(self.sock, self._backlog)
-                except BlockingIOError:
-                    n = 0
-                except OSError as exc:
-                    log.warning("RTDE %s: send failed (%s); closing", self.peer, exc)
-                    self.close()
+                n = self._write_nowait(self._backlog)
+                if n is None:
                     return
                 del self._backlog[:n]
                 if not self._backlog:
@@ -492,15 +494,21 @@ class _RTDEConnection:
     def deliver(self, ticks: list[tuple[int, Mapping[str, Any]]]) -> None:
         """Called by the clock thread with the ticks it has just stepped (several after a
         stall): stream them per recipe frequency."""
-        drop_after = self.controller._faults.drop_after_s
-        if drop_after is not None and time.monotonic() - self.accepted_at >= drop_after:
-            log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
-            self.close()
+        if self._drop_after_due():
             return
         for tick, outputs in ticks:
             elapsed = 1 if self._last_tick is None else tick - self._last_tick
             self._last_tick = tick
             self._produce(elapsed, outputs)
+
+    def _drop_after_due(self) -> bool:
+        """The drop_after fault: close once the connection is that old; True if closed."""
+        drop_after = self.controller._faults.drop_after_s
+        if drop_after is None or time.monotonic() - self.accepted_at < drop_after:
+            return False
+        log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
+        self.close()
+        return True
 
     def _flush_loop(self) -> None:
         """Write the backlog and the delayed packages when due; close after drop_after."""
@@ -514,12 +522,7 @@ class _RTDEConnection:
                     timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
                 self._wake.wait(timeout)
                 self._wake.clear()
-                if self.closed.is_set():
-                    break
-                drop_after = ctrl._faults.drop_after_s
-                if drop_after is not None and time.monotonic() - self.accepted_at >= drop_after:
-                    log.warning("RTDE %s: fault drop_after %.3f s: closing", self.peer, drop_after)
-                    self.close()
+                if self.closed.is_set() or self._drop_after_due():
                     break
                 self._drain_backlog()
                 self._flush_delayed()
@@ -579,13 +582,6 @@ class _RTDEConnection:
                     return
 
 
-def _write_nowait(sock: socket.socket, data: bytes | bytearray) -> int:
-    """Write what the socket takes now (``BlockingIOError`` if nothing). Not ``sock.send``:
-    on a socket with a timeout CPython waits for writability before sending, whatever the
-    flags; the descriptor itself is non-blocking in that mode."""
-    return os.write(sock.fileno(), data)
-
-
 def _corrupt(package: bytes, kind: str) -> bytes:
     if kind == "size":  # size field below the header size, then garbage
         return p.HEADER.pack(2, PackageType.DATA_PACKAGE) + b"\xde\xad\xbe\xef"
@@ -611,9 +607,10 @@ class FakeURController:
         control_port: line-based fault-control port (None = disabled, 0 = free port).
         q0_rad: initial joint positions, rad (default: the paper's pose).
         faults: faults active from start.
-        realtime: run the clock and sender threads with ``SCHED_FIFO`` (where permitted) and a
+        realtime: run the clock and flusher threads with ``SCHED_FIFO`` (where permitted) and a
             spinning final wait (:mod:`app.devices.realtime`), as a controller's hard real-time
-            loop would; off by default (it spins 0.3 ms of every tick).
+            loop would, and shorten the process's GIL switch interval at start(); off by default
+            (it spins 0.3 ms of every tick).
     """
 
     def __init__(
@@ -653,10 +650,6 @@ class FakeURController:
         self._inputs: dict[str, Any] = {}
         self._plant: FakeURPlant | None = None
         self._tick = 0
-        self._published_tick = -1
-        self._history: deque[tuple[int, dict[str, Any]]] = deque(
-            maxlen=2 * math.ceil(_MAX_CATCHUP_S * self.rate_hz)
-        )
         self._state: ControllerState | None = None
         self._state_candidate: ControllerState | None = None
         self._motion: _Motion | None = None
@@ -720,6 +713,8 @@ class FakeURController:
         plant.reset(self._q0.copy())
         self._plant = plant
         self._stop.clear()
+        if self.realtime:  # the clock thread must get the GIL back within a fraction of a tick
+            sys.setswitchinterval(min(sys.getswitchinterval(), REALTIME_SWITCH_INTERVAL_S))
         self._publish([(self._tick, self._build_outputs(first=True))])
         self._started = True
         self._spawn(self._clock_loop, "fake-ur-clock")
@@ -1149,8 +1144,10 @@ class FakeURController:
         tqd = np.array(plant.target_qd_rad_s, dtype=float)
         prev = self._prev if not first else {}
         tqdd = (tqd - prev["tqd"]) / dt if prev else np.zeros(6)
-        kin = self._kinematic_outputs(q, tq, prev) if first or self._need_kinematics else {}
-        self._prev = {"tqd": tqd, **kin.pop("_prev", {})}
+        kin, kin_prev = (
+            self._kinematic_outputs(q, tq, prev) if first or self._need_kinematics else ({}, {})
+        )
+        self._prev = {"tqd": tqd, **kin_prev}
         protective = self._protective_stop
         safety_mode = SAFETY_MODE_PROTECTIVE_STOP if protective else SAFETY_MODE_NORMAL
         moving = self._motion is not None
@@ -1197,9 +1194,9 @@ class FakeURController:
 
     def _kinematic_outputs(
         self, q: np.ndarray, tq: np.ndarray, prev: Mapping[str, Any]
-    ) -> dict[str, Any]:
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """TCP pose/speed and elbow outputs (speeds by differences with the previous tick; zero
-        on the first tick they are computed), plus ``_prev`` for the next tick."""
+        on the first tick they are computed), and what the next tick needs of this one."""
         dt = self.period_s
         pose, rot, elbow = tcp_and_elbow(q)
         tpose, trot, _ = tcp_and_elbow(tq)
@@ -1212,15 +1209,15 @@ class FakeURController:
             ttcp_speed[:3] = (tpose[:3] - prev["tpose"][:3]) / dt
             ttcp_speed[3:] = rotation_vector(trot @ prev["trot"].T) / dt
             elbow_velocity = (elbow - prev["elbow"]) / dt
-        return {
+        outputs = {
             "actual_TCP_pose": pose,
             "target_TCP_pose": tpose,
             "actual_TCP_speed": tcp_speed,
             "target_TCP_speed": ttcp_speed,
             "elbow_position": elbow,
             "elbow_velocity": elbow_velocity,
-            "_prev": {"pose": pose, "rot": rot, "tpose": tpose, "trot": trot, "elbow": elbow},
         }
+        return outputs, {"pose": pose, "rot": rot, "tpose": tpose, "trot": trot, "elbow": elbow}
 
     def _update_kinematics_need(self) -> None:
         """Recompute whether any connected client's output recipe needs kinematics."""
@@ -1233,9 +1230,7 @@ class FakeURController:
 
     def _publish(self, ticks: list[tuple[int, dict[str, Any]]]) -> None:
         with self._tick_cond:
-            self._history.extend(ticks)
             self._state = self._state_candidate
-            self._published_tick = ticks[-1][0]
             self._tick_cond.notify_all()
         with self._lock:
             conns = list(self._rtde_conns)
@@ -1273,8 +1268,6 @@ def run_fake_ur(
     """
     from app.devices.fdc2214.fake_bridge import FakeBridge
 
-    if realtime:
-        sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
     controller = FakeURController(
         host, rtde_port, script_port, model, plant_factory, control_port=control_port,
         q0_rad=q0_rad, realtime=realtime,
