@@ -119,6 +119,7 @@ def fit_calibration(
         deformation_fit=ols_fit(counts, deformation),
         date=date,
         source=source,
+        force_range_n=(float(np.min(force)), float(np.max(force))),
     )
 
 

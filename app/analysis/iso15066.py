@@ -20,6 +20,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+#: The limit table this module holds, named in every verdict and report (versioned: a new table
+#: gets a new ``id``/``version``, old verdicts keep naming the one they were judged against).
+LIMIT_TABLE: Mapping[str, str] = MappingProxyType(
+    {
+        "id": "iso-ts-15066-2016-annex-a",
+        "version": "2026-12",
+        "name": "ISO/TS 15066:2016 Annex A values, as used by ISO 10218-2:2025",
+        "source": "shared/reference/iso_ts_15066.md (status checked 2026-12)",
+    }
+)
+
 #: Ratio transient / quasi-static limit for regions where transient contact is permissible.
 TRANSIENT_FACTOR = 2.0
 

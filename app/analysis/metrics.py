@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..core.recording import RunRecording
+from .validity import CONTACT_THRESHOLD_N
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,9 @@ class RunMetrics:
     Times in s from run start; ``travel_after_stop_rad``/``_mm`` is the joint travel from the
     stop command to rest (mm of arc at the contact lever arm when known, else NaN);
     ``force_overshoot_n`` is the peak sensor force after the stop command minus the force at the
-    stop command.
+    stop command. ``steady_state_deformation_mm`` is the deformation from contact (see
+    :meth:`app.core.calibration.DeviceCalibration.deformation_mm`): 0 mm for a run whose force
+    never exceeds the contact threshold (:data:`app.analysis.validity.CONTACT_THRESHOLD_N`).
     """
 
     contact_time_s: float
@@ -85,6 +88,8 @@ def run_metrics(
         overshoot = float(force[after].max() - force_at_stop) if after.any() else float("nan")
     else:
         travel = force_at_stop = overshoot = float("nan")
+    in_contact = bool(force.size) and float(force.max()) > CONTACT_THRESHOLD_N
+    ss_deformation = float(deformation[window_sensor].mean()) if in_contact else 0.0
 
     return RunMetrics(
         contact_time_s=contact_time,
@@ -97,7 +102,7 @@ def run_metrics(
         force_overshoot_n=overshoot,
         peak_force_n=float(force.max()),
         steady_state_force_n=float(force[window_sensor].mean()),
-        steady_state_deformation_mm=float(deformation[window_sensor].mean()),
+        steady_state_deformation_mm=ss_deformation,
         steady_state_current_a=float(rec.current_meas_a[window_robot].mean()),
         steady_state_current_filtered_a=float(rec.current_filt_a[window_robot].mean()),
     )

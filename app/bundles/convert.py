@@ -68,4 +68,7 @@ def recording_to_bundle(
             "v_cmd_deg_s": rad_to_deg(rec.v_cmd_rad_s),
         },
         name=name,
+        sensor_extra=(
+            {} if (rng := cal.fit_force_range_n()) is None else {"force_fit_range_n": list(rng)}
+        ),
     )

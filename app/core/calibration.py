@@ -12,6 +12,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+#: Name of the twin's default device calibration (:func:`app.core.params.twin_device_calibration`).
+TWIN_DEFAULT_NAME = "twin-default"
+
 
 @dataclass(frozen=True)
 class LinearFit:
@@ -44,6 +47,24 @@ class DeviceCalibration:
     ``force_fit``: force in N vs Δcounts. ``deformation_fit``: deformation in mm vs Δcounts
     (mm, as the paper reports deformation). ``name`` identifies the device/preset; ``date`` is an
     ISO date string of the indentation test; ``source`` says where the numbers come from.
+    ``force_range_n``: (lowest, highest) force of the indentation test the fits were made on, N
+    (``None``: not recorded; see :meth:`fit_force_range_n`).
+
+    **Deformation from contact** (:meth:`deformation_mm`). A line fitted to a stiffening
+    surrogate over 20–60 N has a positive intercept (3.4 mm for the twin's device): it is the
+    linearisation of the toe region, not a deformation at zero force. The deformation is
+    therefore
+
+    * 0 mm where the calibrated force is ≤ 0 N (no load, no contact);
+    * the fit's value inside and above the fitted force range (above it: extrapolated, the
+      run's validity flags it);
+    * below the range, the chord from (0 N, 0 mm) to the fit's value at the range's lowest
+      force — continuous at both ends and zero at zero force (an extrapolation too; for a
+      stiffening material it under-reads a little);
+    * where the range is unknown (e.g. the paper's published preset): the fit minus its value
+      at zero force (Δcounts where the force fit gives 0 N), clamped at 0.
+
+    The raw fit stays available as ``deformation_fit(delta_counts)``.
     """
 
     name: str
@@ -53,14 +74,44 @@ class DeviceCalibration:
     source: str = ""
     notes: str = ""
     extra: dict = field(default_factory=dict)
+    force_range_n: tuple[float, float] | None = None
+
+    def fit_force_range_n(self) -> tuple[float, float] | None:
+        """Force range (N) the fits were made on: :attr:`force_range_n`, else
+        ``extra["force_range_n"]``, else — for the twin's default device, whose virtual
+        indentation test has fixed forces — that test's range; ``None`` if unknown."""
+        rng = self.force_range_n or self.extra.get("force_range_n")
+        if rng is None and self.name == TWIN_DEFAULT_NAME:
+            from .params import INDENTATION_TEST_FORCES_N  # params imports this module
+
+            rng = (min(INDENTATION_TEST_FORCES_N), max(INDENTATION_TEST_FORCES_N))
+        if rng is None:
+            return None
+        lo, hi = (float(v) for v in rng)
+        return (lo, hi)
 
     def force_n(self, delta_counts):
         """Force in N for Δcounts."""
         return self.force_fit(delta_counts)
 
     def deformation_mm(self, delta_counts):
-        """Deformation in mm for Δcounts."""
-        return self.deformation_fit(delta_counts)
+        """Deformation from contact in mm for Δcounts (see the class docstring): 0 mm at no
+        load, the fit within its range, never the fit's intercept at zero force."""
+        delta = np.asarray(delta_counts, dtype=float)
+        force = self.force_n(delta)
+        fitted = self.deformation_fit(delta)
+        rng = self.fit_force_range_n()
+        if rng is None or self.force_fit.slope == 0.0:
+            zero = float(self.deformation_fit(self.force_fit.inverse(0.0)))
+            out = fitted - zero
+        else:
+            lo = rng[0]
+            if lo <= 0.0:
+                out = fitted
+            else:
+                at_lo = float(self.deformation_fit(self.force_fit.inverse(lo)))
+                out = np.where(force >= lo, fitted, at_lo * force / lo)
+        return np.where(force > 0.0, np.maximum(out, 0.0), 0.0)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -75,6 +126,9 @@ class DeviceCalibration:
             source=data.get("source", ""),
             notes=data.get("notes", ""),
             extra=dict(data.get("extra", {})),
+            force_range_n=(
+                None if data.get("force_range_n") is None else tuple(data["force_range_n"])
+            ),
         )
 
 

@@ -25,6 +25,8 @@ device calibration. Re-queue never reopens a finished run: it adds a copy with
 
 from __future__ import annotations
 
+import csv
+import io
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -138,18 +140,40 @@ def _device(session: Session, device_id: int | None, kind: str, field_name: str)
     return dev
 
 
+def _raw_force_range(raw_data: dict[str, Any] | None) -> list[float] | None:
+    """[low, high] N of an uploaded indentation test's ``force_n`` column, if kept."""
+    text = (raw_data or {}).get("csv")
+    if not text:
+        return None
+    try:
+        rows = csv.DictReader(io.StringIO(str(text).lstrip("\ufeff")))
+        forces = [
+            float(v)
+            for row in rows
+            for k, v in row.items()
+            if k and k.strip().lower() == "force_n" and v and v.strip()
+        ]
+    except (ValueError, csv.Error):
+        return None
+    return [min(forces), max(forces)] if forces else None
+
+
 def _sensor_calibration(session: Session, sensor_device_id: int | None) -> dict[str, Any]:
     if sensor_device_id is not None:
         page = repo.list_calibrations(session, device_id=sensor_device_id, limit=1)
         if page.items:
             c = page.items[0]
-            return {
+            out = {
                 "name": c.name,
                 "force_fit": [c.force_slope, c.force_intercept],
                 "deformation_fit": [c.deformation_slope, c.deformation_intercept],
                 "source": f"calibration {c.id} of device {sensor_device_id}",
                 "calibration_id": c.id,
             }
+            rng = _raw_force_range(c.raw_data)
+            if rng is not None:
+                out["force_range_n"] = rng
+            return out
     return calibration_to_conditions(twin_device_calibration())
 
 

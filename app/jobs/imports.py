@@ -47,8 +47,12 @@ def import_bundles(
     items = []
     for b in bundles:
         spec = bundle_spec(b, source_file=source_file)
+        reason = b.meta.extra.get("stop_reason")
         scored = score_recording(
-            bundle_recording(b, spec), body_region=known_region(b.meta.body_region)
+            bundle_recording(b, spec),
+            body_region=known_region(b.meta.body_region),
+            stop_reason=str(reason) if reason else None,
+            drift_a_per_s=b.meta.drift_ma_s * 1e-3,
         )
         results = {k: scored[k] for k in ("stop_time_s", "stop_reason", "metrics", "verdict")}
         items.append((spec, bundle_channels(b), results))

@@ -60,14 +60,31 @@ DERIVED_CHANNELS: dict[str, str] = {DERIVED_FORCE: "N", DERIVED_DEFORMATION: "mm
 _DEG_PER_RAD = 180.0 / math.pi
 
 
+#: run.json ``sensor`` key of the calibration's fitted force range ([low, high] N), written on
+#: export where known and read on import (an unknown key to older readers, kept on round trip).
+FORCE_RANGE_KEY = "force_fit_range_n"
+
+
 def calibration_to_conditions(cal: DeviceCalibration) -> dict[str, Any]:
     """JSON form of a calibration as stored in ``run.conditions["calibration"]``."""
-    return {
+    out: dict[str, Any] = {
         "name": cal.name,
         "force_fit": [cal.force_fit.slope, cal.force_fit.intercept],
         "deformation_fit": [cal.deformation_fit.slope, cal.deformation_fit.intercept],
         "source": cal.source,
     }
+    rng = cal.fit_force_range_n()
+    if rng is not None:
+        out["force_range_n"] = list(rng)
+    return out
+
+
+def _force_range(value: Any) -> tuple[float, float] | None:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        return None
+    return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) and hi >= lo else None
 
 
 def run_calibration(run: Run) -> DeviceCalibration:
@@ -80,6 +97,7 @@ def run_calibration(run: Run) -> DeviceCalibration:
         force_fit=LinearFit(float(c["force_fit"][0]), float(c["force_fit"][1])),
         deformation_fit=LinearFit(float(c["deformation_fit"][0]), float(c["deformation_fit"][1])),
         source=str(c.get("source", "")),
+        force_range_n=_force_range(c.get("force_range_n")),
     )
 
 
@@ -220,6 +238,11 @@ def run_to_bundle(session: Session, run: Run, *, body_region: str = "") -> RunBu
         notes=f"campaign {run.campaign_id}, index {run.index_in_campaign}",
         controller=controller,
         name=bundle_name(run),
+        sensor_extra=(
+            {}
+            if cal.fit_force_range_n() is None
+            else {FORCE_RANGE_KEY: list(cal.fit_force_range_n())}
+        ),
     )
 
 
@@ -311,6 +334,11 @@ def bundle_spec(bundle: RunBundle, *, source_file: str) -> RunSpec:
             "force_fit": list(m.force_fit),
             "deformation_fit": list(m.deformation_fit),
             "source": f"run.json of {source_file}",
+            **(
+                {"force_range_n": list(rng)}
+                if (rng := _force_range(m.sensor_extra.get(FORCE_RANGE_KEY)))
+                else {}
+            ),
         },
         "bundle": stored,
     }
@@ -344,6 +372,7 @@ def bundle_recording(bundle: RunBundle, run_like: RunSpec) -> RunRecording:
         name="bundle",
         force_fit=LinearFit(*bundle.meta.force_fit),
         deformation_fit=LinearFit(*bundle.meta.deformation_fit),
+        force_range_n=_force_range(bundle.meta.sensor_extra.get(FORCE_RANGE_KEY)),
     )
     return RunRecording(
         t_s=t,

@@ -10,8 +10,9 @@ Afterwards the campaign is advanced (:func:`app.jobs.campaigns.advance_campaign`
 
 A physical run comes back as an :class:`~app.jobs.executors.ExecutedRun`. Ended by the
 controller's current threshold (or not stopped) it is scored like a simulated run; ended by a
-fail-safe it is stored with all its series, metrics, stop time and reason but no verdict, as
-``interrupted`` (an operator STOP: ``cancelled``, data kept). Its deadline misses go to the row
+fail-safe it is stored with all its series, metrics, stop time and reason and the verdict
+``invalid`` (validity reason ``stopped_otherwise``), as ``interrupted`` (an operator STOP:
+``cancelled``, data kept). Its deadline misses go to the row
 and the executor's timing figures to ``conditions["executor"]``.
 """
 
@@ -186,7 +187,12 @@ def _mark(system: JobSystem, runs: Sequence[Run], status: str, error: str) -> No
 def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_requested: bool):
     """Store a physical run (see the module docstring)."""
     rec = done.recording
-    scored = score_recording(rec, body_region=campaign.body_region)
+    scored = score_recording(
+        rec,
+        body_region=campaign.body_region,
+        stop_reason=done.stop_reason,
+        drift_a_per_s=run.drift_ma_s * 1e-3,
+    )
     repo.save_series(s, run.id, recording_channels(rec), replace=True)
     executed = {
         "executor": {"stop_reason": done.stop_reason, "message": done.message, **done.timing}
@@ -208,10 +214,12 @@ def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_req
             stop_time_s=done.stop_time_s,
             stop_reason=reason,
             metrics=scored["metrics"],
+            verdict=scored["verdict"],
             deadline_misses=done.deadline_misses,
             **({"error": what} if status == "interrupted" else {}),
         )
-        repo.append_run_log(s, run.id, f"{what}; all data kept, no verdict")
+        label = scored["verdict"]["label"]
+        repo.append_run_log(s, run.id, f"{what}; all data kept, verdict {label}")
         return
     _finish_scored(s, run.id, scored, deadline_misses=done.deadline_misses)
 
@@ -238,7 +246,9 @@ def _store_result(system: JobSystem, campaign: Campaign, run: Run, rec, should_s
                 repo.cancel_run(s, run.id)
                 repo.append_run_log(s, run.id, "cancelled on request; results discarded")
                 return
-            scored = score_recording(rec, body_region=campaign.body_region)
+            scored = score_recording(
+                rec, body_region=campaign.body_region, drift_a_per_s=run.drift_ma_s * 1e-3
+            )
             repo.save_series(s, run.id, recording_channels(rec), replace=True)
             _finish_scored(s, run.id, scored)
         except Exception as exc:

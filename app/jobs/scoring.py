@@ -7,8 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from app.analysis.iso15066 import DEFAULT_REGION, get_region
+from app.analysis.iso15066 import DEFAULT_REGION, LIMIT_TABLE, get_region
 from app.analysis.metrics import run_metrics
+from app.analysis.validity import check_validity, judged_verdict
 from app.analysis.verdict import verdict
 from app.core.params import PlantParams
 from app.core.recording import RunRecording
@@ -26,20 +27,70 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+#: What a force-only device (the capacitive surrogate; no pressure film) lets a verdict assess.
+FORCE_ONLY = {
+    "force": True,
+    "pressure": False,
+    "note": "pressure not assessed: force-only measuring device (no pressure film)",
+}
+PRESSURE_TOO = {"force": True, "pressure": True, "note": "force and pressure measured"}
+
+#: The scorer's stop reasons for a run without an executor's own (sim, upload).
+STOPPED_BY_RULE = "current above stop threshold"
+NOT_STOPPED = "no stop before run end"
+
+
 def score_recording(
-    rec: RunRecording, *, body_region: str | None, lever_arm_m: float | None = None
+    rec: RunRecording,
+    *,
+    body_region: str | None,
+    lever_arm_m: float | None = None,
+    stop_reason: str | None = None,
+    drift_a_per_s: float | None = None,
+    measures_pressure: bool = False,
 ) -> dict[str, Any]:
-    """``{"metrics", "verdict", "stop_time_s", "stop_reason"}`` of one run (NaN → null)."""
+    """``{"metrics", "verdict", "validity", "stop_time_s", "stop_reason"}`` of one run (NaN →
+    null).
+
+    The verdict is routed through the run's validity (:mod:`app.analysis.validity`): an invalid
+    run's verdict is ``invalid`` with its reasons, never pass or fail. ``stop_reason``: the
+    recorded one (an executor's id), else the stop rule if the run stopped. ``drift_a_per_s``:
+    the commanded drift (default ``rec.conditions["drift_a_per_s"]``). The verdict names the
+    limit table and what was assessed (force only unless ``measures_pressure``).
+    """
     lever = float(np.asarray(PlantParams().lever_arm_m)) if lever_arm_m is None else lever_arm_m
     m = run_metrics(rec, lever_arm_m=lever)
     region = get_region(body_region or DEFAULT_REGION)
     contact = None if math.isnan(m.contact_time_s) else m.contact_time_s
     v = verdict(rec.sensor_t_s, rec.force_n, contact, m.steady_state_force_n, region)
     stopped = bool(np.isfinite(rec.stop_time_s))
+    if drift_a_per_s is None and "drift_a_per_s" in rec.conditions:
+        drift_a_per_s = float(rec.conditions["drift_a_per_s"])
+    validity = check_validity(
+        t_s=rec.t_s,
+        sensor_t_s=rec.sensor_t_s,
+        sensor_raw=rec.sensor_raw,
+        force_n=rec.force_n,
+        stop_time_s=rec.stop_time_s,
+        stop_reason=stop_reason,
+        current_raw_a=rec.current_raw_a,
+        current_meas_a=rec.current_meas_a,
+        drift_a_per_s=drift_a_per_s,
+        force_range_n=rec.calibration.fit_force_range_n(),
+    ).to_dict()
     metrics = {**m.to_dict(), "run_duration_s": float(rec.t_s[-1])}
+    judged = {
+        **v.to_dict(),
+        "limit_table": dict(LIMIT_TABLE),
+        "assessed": dict(PRESSURE_TOO if measures_pressure else FORCE_ONLY),
+    }
+    judged = judged_verdict(judged, validity)
+    if stop_reason is None:
+        stop_reason = STOPPED_BY_RULE if stopped else NOT_STOPPED
     return {
         "metrics": _json_safe(metrics),
-        "verdict": _json_safe(v.to_dict()),
+        "verdict": _json_safe(judged),
+        "validity": _json_safe(validity),
         "stop_time_s": float(rec.stop_time_s) if stopped else None,
-        "stop_reason": "current above stop threshold" if stopped else "no stop before run end",
+        "stop_reason": stop_reason,
     }
