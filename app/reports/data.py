@@ -45,6 +45,8 @@ class CalibrationInfo:
     date: str
     source: str
     run_ids: tuple[int, ...] = ()
+    force_range_n: tuple[float, float] | None = None
+    """The force range (N) the fits were made on (None: not recorded)."""
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,9 @@ from app.analysis.iso15066 import (
     get_region,
 )
 from app.analysis.metrics import MetricSettings
+from app.analysis.validity import verdict_view
 from app.analysis.verdict import DEFAULT_TRANSIENT_WINDOW_S
+from app.core.calibration import DeviceCalibration, LinearFit
 from app.core.params import twin_device_calibration
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
@@ -184,6 +186,18 @@ def _r2(value: Any) -> float | None:
     return f if math.isfinite(f) else None
 
 
+def run_calibration_range(c: dict[str, Any]) -> tuple[float, float] | None:
+    """The fitted force range (N) of a run's stored calibration, as the scorer resolves it."""
+    rng = c.get("force_range_n")
+    cal = DeviceCalibration(
+        name=str(c.get("name", "")),
+        force_fit=LinearFit(*(float(v) for v in c["force_fit"])),
+        deformation_fit=LinearFit(*(float(v) for v in c["deformation_fit"])),
+        force_range_n=None if not rng else (float(rng[0]), float(rng[1])),
+    )
+    return cal.fit_force_range_n()
+
+
 def calibrations_of(session: Session, runs: Sequence[Run]) -> tuple[CalibrationInfo, ...]:
     """The distinct calibrations the runs used (from ``run.conditions["calibration"]``), with
     R² and date from the stored calibration where the runs name one."""
@@ -235,6 +249,7 @@ def calibrations_of(session: Session, runs: Sequence[Run]) -> tuple[CalibrationI
                 date=date,
                 source=source,
                 run_ids=tuple(ids),
+                force_range_n=run_calibration_range(c),
             )
         )
     return tuple(out)
@@ -296,7 +311,7 @@ def run_summary(r: Run) -> RunSummary:
         stop_time_s=r.stop_time_s,
         stop_reason=r.stop_reason,
         metrics=r.metrics,
-        verdict=r.verdict,
+        verdict=verdict_view(r.verdict, r.metrics),
         backend=r.conditions.get("backend"),
         started_at=r.started_at,
         finished_at=r.finished_at,

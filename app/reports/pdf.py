@@ -27,6 +27,7 @@ from app.analysis.iso15066 import (
     FIELD_FORCE_QS,
     FIELD_FORCE_TR,
     FIELD_PRESSURES_QS,
+    LIMIT_TABLE,
     BodyRegion,
 )
 from app.reports import figures
@@ -357,6 +358,8 @@ def _verdict_cell(label: str | None) -> tuple[str, FontFace]:
         return "PASS", FontFace(emphasis="B", color=PASS_C)
     if label == "fail":
         return "FAIL", FontFace(emphasis="B", color=FAIL_C)
+    if label == "invalid":
+        return "INVALID", FontFace(emphasis="B", color=WARN_C)
     return (label or "not judged").upper(), FontFace(emphasis="B", color=WARN_C)
 
 
@@ -375,19 +378,53 @@ def _margin_cell(margin_n: Any, limit_n: Any, *, units: bool = False) -> tuple[s
 # --- overall result --------------------------------------------------------------------------
 
 
+def _label(r: RunSummary) -> str:
+    return str((r.verdict or {}).get("label", ""))
+
+
+def invalid_runs(data: ReportData) -> list[RunSummary]:
+    """Done evaluation runs whose verdict is ``invalid`` (excluded from the result)."""
+    return [
+        r
+        for r in data.runs
+        if r.status == "done" and r.phase != "calibration" and _label(r) == "invalid"
+    ]
+
+
 def evaluated_runs(data: ReportData) -> list[RunSummary]:
-    """Runs whose verdict counts for the result (done, outside the calibration phase)."""
-    return [r for r in data.runs if r.status == "done" and r.verdict and r.phase != "calibration"]
+    """Runs whose verdict counts for the result (done, outside the calibration phase, valid:
+    an invalid run is neither a pass nor a fail)."""
+    return [
+        r
+        for r in data.runs
+        if r.status == "done" and r.verdict and r.phase != "calibration" and _label(r) != "invalid"
+    ]
+
+
+def _excluded_text(data: ReportData) -> str:
+    bad = invalid_runs(data)
+    if not bad:
+        return ""
+    ids = ", ".join(str(r.run_id) for r in bad[:12]) + (" …" if len(bad) > 12 else "")
+    why = sorted(
+        {
+            x.get("id", "")
+            for r in bad
+            for x in (r.verdict or {}).get("validity", {}).get("reasons", [])
+        }
+    )
+    return (
+        f" {len(bad)} invalid run(s) excluded from the evaluation (runs {ids}: "
+        f"{', '.join(why)}); they are neither passes nor fails."
+    )
 
 
 def overall_result(data: ReportData) -> tuple[str, str]:
-    """(``PASS`` | ``FAIL`` | ``INCOMPLETE``, explanation)."""
+    """(``PASS`` | ``FAIL`` | ``INVALID`` | ``INCOMPLETE``, explanation); invalid runs are
+    excluded and counted."""
     result, why = _overall(data)
-    calib_fail = [
-        r
-        for r in data.runs
-        if r.phase == "calibration" and r.verdict and not r.verdict.get("passed")
-    ]
+    why += _excluded_text(data)
+    calib_fail = [r for r in data.runs if r.phase == "calibration" and _label(r) == "fail"]
     if calib_fail:
         ids = ", ".join(str(r.run_id) for r in calib_fail[:12])
         why += (
@@ -408,6 +445,8 @@ def _overall(data: ReportData) -> tuple[str, str]:
             "FAIL",
             f"{len(failed)} of {len(judged)} judged runs exceed a limit (runs {ids}{more}).",
         )
+    if not judged and invalid_runs(data):
+        return "INVALID", "No valid run: nothing was judged against the limits."
     if not judged:
         return "INCOMPLETE", "No run has a verdict yet."
     if pending:
@@ -453,7 +492,7 @@ def _cover(pdf: _Doc) -> None:
     color = {"PASS": PASS_C, "FAIL": FAIL_C}.get(result, WARN_C)
     y = pdf.get_y()
     pdf.set_font(SANS, "", 8.5)
-    text = f"{why} Body region: {d.region.name}."
+    text = f"{why} Body region: {d.region.name}. Limits: {LIMIT_TABLE['name']}."
     n_lines = len(pdf.multi_cell(TEXT_W - 50, 4.2, text, dry_run=True, output="LINES"))
     box_h = max(17.0, 4.2 * n_lines + 6.5)
     pdf.set_draw_color(*color)
@@ -571,6 +610,20 @@ def _calibration_rows(c: CalibrationInfo) -> list[tuple[str, Any]]:
             f"{sci(abs(c.deformation_intercept_mm), 5)} mm",
         ),
         ("Deformation fit R²", r2(c.deformation_r2)),
+        (
+            "Fitted force range",
+            f"{c.force_range_n[0]:g}–{c.force_range_n[1]:g} N (forces outside it are "
+            "extrapolated and flagged per run)"
+            if c.force_range_n
+            else _flag("not recorded: every force is flagged as possibly extrapolated"),
+        ),
+        (
+            "Deformation",
+            "from contact: 0 mm at no load; the fit inside its range, the chord from 0 N to "
+            "the range's bottom below it (the fit's intercept is not a deformation)"
+            if c.force_range_n
+            else "from contact: the fit minus its value at zero force, 0 mm at no load",
+        ),
         ("Calibration date", c.date or _flag("not recorded")),
         ("Source", c.source or DASH),
     ]
@@ -596,11 +649,39 @@ def _id_ranges(ids: Sequence[int]) -> str:
     return ", ".join(out)
 
 
+def _detail_true(dev: DeviceInfo, key: str) -> bool:
+    return any(k == key and str(v).strip().lower() in ("true", "yes", "1") for k, v in dev.details)
+
+
+def _pas_5672_statement(dev: DeviceInfo) -> Any:
+    """What the measuring device is, by its record (config key ``iso_pas_5672``)."""
+    if _detail_true(dev, "iso_pas_5672"):
+        return "the device record states an ISO/PAS 5672:2023 pressure/force measuring device"
+    return _flag(
+        "NOT an ISO/PAS 5672 measuring device: the capacitive surrogate is not a standard "
+        "PFMD (its record does not say otherwise); force values carry its calibration's "
+        "uncertainty"
+    )
+
+
+def _assessed_statement(dev: DeviceInfo) -> Any:
+    """Force only, unless the device record says it measures pressure (``measures_pressure``)."""
+    if _detail_true(dev, "measures_pressure"):
+        return "force and pressure"
+    return _flag("force only — pressure not assessed (force-only device, no pressure film)")
+
+
 def _device(pdf: _Doc) -> None:
     d = pdf.data
     pdf.section(CAMPAIGN_SECTIONS[1])
     pdf.subsection("Pressure/force measuring device (biofidelic surrogate)")
-    pdf.kv(_device_rows(d.sensor))
+    pdf.kv(
+        [
+            *_device_rows(d.sensor),
+            ("ISO/PAS 5672", _pas_5672_statement(d.sensor)),
+            ("Assessed", _assessed_statement(d.sensor)),
+        ]
+    )
     pdf.subsection("Calibration (fits against Δcounts from each run's first sample)")
     if not d.calibrations:
         pdf.box("No calibration is recorded for these runs.", fill=WARN_FILL, color=WARN_C)
@@ -622,6 +703,11 @@ def _region(pdf: _Doc) -> None:
     pdf.section(CAMPAIGN_SECTIONS[2])
     pdf.kv(
         [
+            (
+                "Limit table",
+                f"{LIMIT_TABLE['name']} (table {LIMIT_TABLE['id']}, version "
+                f"{LIMIT_TABLE['version']})",
+            ),
             ("Body region", f"{reg.name} ({reg.region_id})"),
             (
                 "Quasi-static force limit",
@@ -668,7 +754,8 @@ def _region(pdf: _Doc) -> None:
     pdf.para(
         "Transient limits are 2 × the quasi-static limits (force and pressure); skull/forehead "
         "and face have no transient value. Pressures are listed for completeness: this test "
-        "measures force only (no pressure film), so verdicts are on force. The standard's text "
+        "measures force only (no pressure film), so verdicts are on force and pressure is not "
+        "assessed. The standard's text "
         "is copyrighted; only its numbers are used.",
         size=7.5,
         color=MUTED,
@@ -755,7 +842,12 @@ def _results(pdf: _Doc) -> None:
                         f"{c['speed_deg_s']:g}",
                         f"{c['drift_ma_s']:g}",
                         "on" if c["compensation"] else "off",
-                        str(c["n_runs"]),
+                        str(c["n_runs"])
+                        + (
+                            f" +{c['n_invalid_excluded']} inv."
+                            if c.get("n_invalid_excluded")
+                            else ""
+                        ),
                         f"{num(c['force_mean_n'], 1)} ± {num(c['force_sd_n'], 1)}",
                         f"{num(c['deformation_mean_mm'], 2)} ± {num(c['deformation_sd_mm'], 2)}",
                         num(c["current_ss_mean_a"], 3),
@@ -808,8 +900,9 @@ def _results(pdf: _Doc) -> None:
             f"quasi-static limit {reg.force_quasi_static_n:g} N; TR: transient limit "
             f"{num(reg.force_transient_n, 0, 'N') if reg.force_transient_n else 'none'}. Margin = "
             "limit − value (negative: exceeded); % of the limit. A condition passes when every "
-            "run in it passes. Calibration-phase runs (velocity-net training data) are listed "
-            "below but not part of the conditions.",
+            "valid run in it passes; invalid runs (no contact, no stop, no steady state, sensor "
+            "or drift faults) are excluded and counted in n as '+k inv.'. Calibration-phase "
+            "runs (velocity-net training data) are listed below but not part of the conditions.",
             size=7,
             color=MUTED,
         )
@@ -826,6 +919,8 @@ def _run_table(pdf: _Doc, runs: Sequence[RunSummary]) -> None:
         m = r.metrics or {}
         qs_n, qs_p = _margin_cell(v.get("quasi_static_margin_n"), v.get("quasi_static_limit_n"))
         tr_n, tr_p = _margin_cell(v.get("transient_margin_n"), v.get("transient_limit_n"))
+        if v.get("label") == "invalid":  # neither pass nor fail: no margins either
+            qs_n = qs_p = tr_n = tr_p = DASH
         status = r.status if r.status == "done" else _flag(r.status)
         rows.append(
             [
@@ -955,26 +1050,56 @@ def _run_detail(pdf: _Doc, r: RunSummary) -> None:
     if r.executor:
         _executor_detail(pdf, r)
     pdf.subsection("Verdict")
-    qs_n, qs_p = _margin_cell(
-        v.get("quasi_static_margin_n"), v.get("quasi_static_limit_n"), units=True
-    )
-    tr_n, tr_p = _margin_cell(v.get("transient_margin_n"), v.get("transient_limit_n"), units=True)
-    pdf.kv(
-        [
-            ("Verdict", _verdict_cell(v.get("label")) if v else _verdict_cell(None)),
-            (
-                "Quasi-static",
-                f"{num(v.get('quasi_static_force_n'), 2, 'N')} vs limit "
-                f"{num(v.get('quasi_static_limit_n'), 0, 'N')}: margin {qs_n} ({qs_p})",
-            ),
-            (
-                "Transient",
-                f"{num(v.get('peak_transient_force_n'), 2, 'N')} vs limit "
-                f"{num(v.get('transient_limit_n'), 0, 'N')}: margin {tr_n} ({tr_p})",
-            ),
-            ("Reasons", "; ".join(v.get("reasons") or []) or "none (within all limits)"),
-        ]
-    )
+    validity = v.get("validity") or {}
+    flags = [_flag(f"{f.get('id')}: {f.get('message')}") for f in validity.get("flags") or []]
+    table = v.get("limit_table") or LIMIT_TABLE
+    common: list[tuple[str, Any]] = [
+        *(("Flag", f) for f in flags),
+        ("Limit table", f"{table.get('name')} (version {table.get('version', DASH)})"),
+        ("Assessed", (v.get("assessed") or {}).get("note") or "force only; pressure not assessed"),
+    ]
+    if v.get("label") == "invalid":
+        reasons = validity.get("reasons") or []
+        pdf.kv(
+            [
+                ("Verdict", _verdict_cell("invalid")),
+                ("Validity", "invalid: " + ", ".join(str(x.get("id")) for x in reasons)),
+                *((f"Why ({x.get('id')})", str(x.get("message"))) for x in reasons),
+                ("Limits", "not judged: an invalid run is neither a pass nor a fail"),
+                *common,
+            ]
+        )
+    else:
+        qs_n, qs_p = _margin_cell(
+            v.get("quasi_static_margin_n"), v.get("quasi_static_limit_n"), units=True
+        )
+        tr_n, tr_p = _margin_cell(
+            v.get("transient_margin_n"), v.get("transient_limit_n"), units=True
+        )
+        checked = validity.get("checked", "recording")
+        pdf.kv(
+            [
+                ("Verdict", _verdict_cell(v.get("label")) if v else _verdict_cell(None)),
+                (
+                    "Validity",
+                    "valid (contact, stop rule, steady state, sensor and drift checked)"
+                    if checked == "recording"
+                    else f"valid ({checked})",
+                ),
+                (
+                    "Quasi-static",
+                    f"{num(v.get('quasi_static_force_n'), 2, 'N')} vs limit "
+                    f"{num(v.get('quasi_static_limit_n'), 0, 'N')}: margin {qs_n} ({qs_p})",
+                ),
+                (
+                    "Transient",
+                    f"{num(v.get('peak_transient_force_n'), 2, 'N')} vs limit "
+                    f"{num(v.get('transient_limit_n'), 0, 'N')}: margin {tr_n} ({tr_p})",
+                ),
+                ("Reasons", "; ".join(v.get("reasons") or []) or "none (within all limits)"),
+                *common,
+            ]
+        )
     if r.error:
         pdf.box(r.error, fill=WARN_FILL, color=WARN_C, title="Run error")
 

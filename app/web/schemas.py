@@ -8,6 +8,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from app.analysis.validity import verdict_view
 from app.jobs.campaigns import CampaignRequest, TrainingOptions
 from app.storage.records import Calibration, Campaign, Device, Run, SeriesInfo, VelocityModel
 
@@ -298,6 +299,7 @@ class RunOut(BaseModel):
     def of(cls, r: Run) -> RunOut:
         data = asdict(r)
         data["stop_time_s"] = _finite_or_none(r.stop_time_s)
+        data["verdict"] = verdict_view(r.verdict, r.metrics)
         return cls(**data)
 
 

@@ -18,7 +18,8 @@ from fastapi.routing import APIRoute
 from fastapi.templating import Jinja2Templates
 
 from app import __version__
-from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION, BodyRegion
+from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION, LIMIT_TABLE, BodyRegion
+from app.analysis.validity import verdict_label
 from app.storage.errors import NotFoundError
 
 #: Rows per page of the HTML lists.
@@ -155,6 +156,7 @@ STATUS_CLASSES = {
     "pass": "ok",
     "failed": "bad",
     "fail": "bad",
+    "invalid": "warn",
     "interrupted": "bad",
     "cancelled": "muted",
     "cancelling": "warn",
@@ -173,5 +175,10 @@ def install_filters(templates: Jinja2Templates) -> None:
     env = templates.env
     env.filters.update(num=num, sci=sci, when=when, status_class=status_class, clean=clean)
     env.globals.update(
-        channel_labels=CHANNEL_LABELS, body_regions=BODY_REGIONS, finite=finite, region=region
+        channel_labels=CHANNEL_LABELS,
+        body_regions=BODY_REGIONS,
+        finite=finite,
+        region=region,
+        verdict_label=verdict_label,
+        limit_table=LIMIT_TABLE,
     )

@@ -7,6 +7,7 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 
+from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
 from app.jobs import recordings
 from app.jobs.campaigns import CampaignStateError
@@ -73,7 +74,7 @@ def run_detail(request: Request, run_id: int, session: SessionDep, user: Current
             "derived": derived,
             "metric_rows": METRIC_ROWS,
             "metrics": run.metrics or {},
-            "verdict": run.verdict,
+            "verdict": verdict_view(run.verdict, run.metrics),
             "region": reg,
             "chart": clean(chart),
             "calibration": run.conditions.get("calibration"),

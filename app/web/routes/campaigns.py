@@ -6,6 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, status
 
+from app.analysis.iso15066 import LIMIT_TABLE
+from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
 from app.storage import repository as repo
 from app.web import summaries
@@ -103,9 +105,12 @@ def campaign_verdicts(campaign_id: int, session: SessionDep, user: CurrentUser) 
     """Per-run verdicts and the per-condition table (Fig. 10) with pass/fail and margins."""
     campaign = repo.get_campaign(session, campaign_id)
     runs = cj.latest_attempts(cj.all_runs(session, campaign_id))
+    _, invalid = summaries.split_invalid(summaries.evaluation_runs(runs))
     return {
         "campaign_id": campaign_id,
         "body_region": campaign.body_region,
+        "limit_table": dict(LIMIT_TABLE),
+        "n_invalid_excluded": len(invalid),
         "conditions": summaries.condition_table(runs, campaign.body_region),
         "runs": [
             {
@@ -115,7 +120,7 @@ def campaign_verdicts(campaign_id: int, session: SessionDep, user: CurrentUser) 
                 "speed_deg_s": r.speed_deg_s,
                 "drift_ma_s": r.drift_ma_s,
                 "compensation": r.compensation,
-                "verdict": r.verdict,
+                "verdict": verdict_view(r.verdict, r.metrics),
             }
             for r in runs
         ],

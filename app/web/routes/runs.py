@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
+from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
@@ -51,8 +52,22 @@ def requeue_run(run_id: int, jobs: JobsDep, user: CurrentUser) -> RunOut:
 
 @router.get("/{run_id}/verdict")
 def run_verdict(run_id: int, session: SessionDep, user: CurrentUser) -> dict[str, Any]:
-    """The run's verdict against its campaign's body region (409 until the run is done)."""
+    """The run's verdict against its campaign's body region (409 until the run is done).
+
+    ``label``: ``pass``, ``fail`` or ``invalid``; ``validity``: ``{"valid", "reasons": [{"id",
+    "message", "details"}], "flags", "criteria"}`` — an invalid run has no pass or fail, only
+    ``invalid`` and why. ``limit_table``: the limit table judged against.
+    """
     run = repo.get_run(session, run_id)
-    if run.verdict is None:
+    v = verdict_view(run.verdict, run.metrics)
+    if v is None:
         raise ApiProblem(409, "no-verdict", "No verdict yet", f"run {run_id} is {run.status!r}")
-    return {"run_id": run_id, "status": run.status, "metrics": run.metrics, "verdict": run.verdict}
+    return {
+        "run_id": run_id,
+        "status": run.status,
+        "label": v["label"],
+        "validity": v["validity"],
+        "limit_table": v.get("limit_table"),
+        "metrics": run.metrics,
+        "verdict": v,
+    }
