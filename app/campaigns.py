@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .analysis.metrics import MetricSettings, RunMetrics, run_metrics
-from .core.control import PIDGains, VelocityPredictor
+from .core.control import DriftObserver, PIDGains, VelocityPredictor
 from .core.params import PlantParams
 from .core.recording import RunRecording
 from .core.twin import Conditions, simulate
@@ -80,12 +80,14 @@ def run_campaign(
     seed: int,
     predictor: VelocityPredictor | None = None,
     gains: PIDGains | None = None,
+    observer: DriftObserver | None = None,
     settings: MetricSettings | None = None,
     hold_s: float = HOLD_S,
 ) -> CampaignResult:
     """Run every spec on the twin (one batch per distinct duration); keep spec order.
 
-    Run ``i`` of the campaign uses noise stream ``[seed, i]`` whatever its batch.
+    Run ``i`` of the campaign uses noise stream ``[seed, i]`` whatever its batch. With
+    ``observer`` the compensated runs use the ``drift-observer`` variant (no predictor needed).
     """
     recordings: list[RunRecording | None] = [None] * len(specs)
     groups: dict[tuple, list[int]] = {}
@@ -102,7 +104,15 @@ def run_campaign(
             stop_threshold_a=np.array([specs[i].stop_current_a for i in idx]),
             duration_s=duration,
         )
-        batch = simulate(plant, cond, seed=seed, predictor=predictor, gains=gains, stream_ids=idx)
+        batch = simulate(
+            plant,
+            cond,
+            seed=seed,
+            predictor=predictor,
+            gains=gains,
+            observer=observer,
+            stream_ids=idx,
+        )
         for j, i in enumerate(idx):
             recordings[i] = batch.run(j)
     lever = float(np.asarray(plant.lever_arm_m))

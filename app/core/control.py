@@ -14,6 +14,16 @@ a measured velocity of 0 at start would never move the robot (the paper's "initi
 velocity"). The PID engages after ``engage_after_s`` (the start ramp) and is frozen once the stop
 command is latched. Anti-windup: the integrator does not integrate while the output is saturated
 in the direction of the error (conditional integration), and is clamped to ±``integral_limit``.
+
+Variant ``drift-observer`` (:class:`DriftObserver`, not the paper's structure): instead of the
+NN + PID, compensated runs estimate the drift rate from the residual of the current reading
+against the free-motion current model fitted on the calibration runs, and add the estimated drift
+back to the reading before the median filter and the stop rule:
+    r_k    = I_meas,k − (c0 + c1·v_meas,k)                 (A; −d·t_k in free motion)
+    d̂     = −Σ r_k·t_k / Σ t_k²   over the observation window   (A/s; least squares through 0)
+    I_corr = I_meas + d̂·t                                  (the filter and the stop rule use it)
+The window opens at ``observe_after_s`` and closes for good when the smoothed innovation
+``r_k + d̂·t_k`` exceeds ``freeze_above_a`` (contact raises the current) or at the stop command.
 """
 
 from __future__ import annotations
@@ -68,6 +78,42 @@ class PIDGains:
     integral_limit_rad: float = 0.2
 
 
+@dataclass(frozen=True)
+class DriftObserver:
+    """The ``drift-observer`` compensator variant (see the module docstring).
+
+    ``free_current_a`` (c0, A) and ``free_current_a_s_per_rad`` (c1, A per rad/s): the current
+    reading in free motion at velocity v, ``c0 + c1·v``, fitted on drift-free calibration runs.
+    ``observe_after_s``: start of the observation window (after the start ramp);
+    ``freeze_above_a``: the exponentially smoothed innovation (weight ``smoothing`` per cycle)
+    above which contact is assumed and the estimate is frozen.
+    """
+
+    free_current_a: float
+    free_current_a_s_per_rad: float
+    observe_after_s: float = 1.0
+    freeze_above_a: float = 0.04
+    smoothing: float = 0.1
+
+    NAME = "drift-observer"
+
+    def __post_init__(self):
+        if not 0.0 < self.smoothing <= 1.0:
+            raise ValueError(f"smoothing must be in (0, 1], got {self.smoothing}")
+        if self.freeze_above_a <= 0.0:
+            raise ValueError(f"freeze_above_a must be > 0, got {self.freeze_above_a}")
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.NAME,
+            "free_current_a": float(self.free_current_a),
+            "free_current_a_s_per_rad": float(self.free_current_a_s_per_rad),
+            "observe_after_s": float(self.observe_after_s),
+            "freeze_above_a": float(self.freeze_above_a),
+            "smoothing": float(self.smoothing),
+        }
+
+
 class BatchedController:
     """Controller state for ``n_runs`` runs: filter, stop latch, PID.
 
@@ -88,6 +134,7 @@ class BatchedController:
         median_window: int,
         gains: PIDGains,
         predictor: VelocityPredictor | None,
+        observer: DriftObserver | None = None,
     ):
         self.n_runs = n_runs
         self.cycle_s = float(cycle_s)
@@ -96,7 +143,8 @@ class BatchedController:
         self.comp = np.broadcast_to(np.asarray(compensation, bool), (n_runs,)).copy()
         self.threshold = np.broadcast_to(np.asarray(stop_threshold_a, float), (n_runs,)).copy()
         self.on_filtered = np.broadcast_to(np.asarray(stop_on_filtered, bool), (n_runs,)).copy()
-        if self.comp.any() and predictor is None:
+        self.observer = observer
+        if self.comp.any() and predictor is None and observer is None:
             raise ValueError("compensation is on for some runs but no velocity predictor given")
         self.gains = gains
         self.predictor = predictor
@@ -106,33 +154,65 @@ class BatchedController:
         self.integral = np.zeros(n_runs)
         self.prev_error = np.full(n_runs, np.nan)
         self.v_cmd = self.v_set.copy()
+        # drift observer state (used only with ``observer``)
+        self.drift_hat_a_s = np.zeros(n_runs)
+        self.observer_frozen = np.zeros(n_runs, bool)
+        self._obs_stt = np.zeros(n_runs)
+        self._obs_srt = np.zeros(n_runs)
+        self._obs_innov = np.zeros(n_runs)
 
     def step(self, t_s: float, q_rad: np.ndarray, qd_rad_s: np.ndarray, current_raw_a: np.ndarray):
         """One control cycle at time ``t_s`` (s since run start).
 
-        Returns a dict with the cycle's ``current_meas_a``, ``current_filt_a``, ``v_pred_rad_s``
-        (NaN where compensation is off), ``v_cmd_rad_s`` and ``stopped`` (latched stop).
+        Returns a dict with the cycle's ``current_meas_a`` (drifted reading),
+        ``current_corrected_a`` (the reading the filter and stop rule see: the measured one, or
+        with a :class:`DriftObserver` the drift-corrected one on compensated runs),
+        ``current_filt_a``, ``v_pred_rad_s`` (NaN where the PID compensator is off),
+        ``v_cmd_rad_s`` and ``stopped`` (latched stop).
         """
         meas = current_raw_a - self.drift * t_s
-        filt = self.median.update(meas)
-        signal = np.where(self.on_filtered, filt, meas)
+        corr = meas if self.observer is None else self._observe(t_s, meas, qd_rad_s)
+        filt = self.median.update(corr)
+        signal = np.where(self.on_filtered, filt, corr)
         newly = (~self.stopped) & (signal > self.threshold)
         self.stop_time_s = np.where(newly, t_s, self.stop_time_s)
         self.stopped |= newly
 
         v_pred = np.full(self.n_runs, np.nan)
-        if self.predictor is not None and self.comp.any():
+        if self.observer is None and self.predictor is not None and self.comp.any():
             v_pred = np.where(
                 self.comp, self.predictor(np.full(self.n_runs, t_s), q_rad, filt), np.nan
             )
             self._pid(t_s, v_pred, qd_rad_s)
         return {
             "current_meas_a": meas,
+            "current_corrected_a": corr,
             "current_filt_a": filt,
             "v_pred_rad_s": v_pred,
             "v_cmd_rad_s": np.where(self.stopped, 0.0, self.v_cmd),
             "stopped": self.stopped.copy(),
         }
+
+    def _observe(self, t_s: float, meas: np.ndarray, qd_rad_s: np.ndarray) -> np.ndarray:
+        """Update the drift estimate of compensated runs; return their corrected reading."""
+        o = self.observer
+        assert o is not None
+        active = self.comp & ~self.stopped & ~self.observer_frozen & (t_s >= o.observe_after_s)
+        if active.any():
+            r = meas - (o.free_current_a + o.free_current_a_s_per_rad * qd_rad_s)
+            innov = r + self.drift_hat_a_s * t_s
+            self._obs_innov = np.where(
+                active, (1.0 - o.smoothing) * self._obs_innov + o.smoothing * innov, 0.0
+            )
+            contact = active & (self._obs_innov > o.freeze_above_a)
+            self.observer_frozen |= contact
+            take = active & ~contact
+            self._obs_stt = self._obs_stt + np.where(take, t_s * t_s, 0.0)
+            self._obs_srt = self._obs_srt + np.where(take, r * t_s, 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                est = np.where(self._obs_stt > 0, -self._obs_srt / self._obs_stt, 0.0)
+            self.drift_hat_a_s = np.where(take, est, self.drift_hat_a_s)
+        return np.where(self.comp, meas + self.drift_hat_a_s * t_s, meas)
 
     def _pid(self, t_s: float, v_pred: np.ndarray, qd_rad_s: np.ndarray) -> None:
         g = self.gains

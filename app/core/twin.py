@@ -17,7 +17,7 @@ import numpy as np
 
 from . import physics
 from .calibration import DeviceCalibration
-from .control import BatchedController, PIDGains, VelocityPredictor
+from .control import BatchedController, DriftObserver, PIDGains, VelocityPredictor
 from .effects import Effect, EffectStack
 from .params import PlantParams, twin_device_calibration
 from .recording import BatchResult
@@ -97,6 +97,7 @@ def simulate(
     seed: int,
     gains: PIDGains | None = None,
     predictor: VelocityPredictor | None = None,
+    observer: DriftObserver | None = None,
     effects: Sequence[Effect] = (),
     calibration: DeviceCalibration | None = None,
     record: bool = True,
@@ -107,7 +108,8 @@ def simulate(
     ``record=False`` keeps only per-run summaries (stop time, final state, forces) for
     large sweeps; otherwise the full robot and sensor streams are returned. ``stream_ids``
     names each run's noise stream (default ``0..n−1``): run ``j`` draws from
-    ``default_rng([seed, stream_ids[j]])``.
+    ``default_rng([seed, stream_ids[j]])``. ``observer``: compensated runs use the
+    ``drift-observer`` variant instead of the NN + PID (see :mod:`app.core.control`).
     """
     n = conditions.n_runs()
     p = plant.broadcast(n)
@@ -139,6 +141,7 @@ def simulate(
         median_window=conditions.median_window,
         gains=gains or PIDGains(),
         predictor=predictor,
+        observer=observer,
     )
     stop_delay = np.broadcast_to(np.asarray(stack.stop_delay_s(), float), (n,))
 
@@ -160,7 +163,10 @@ def simulate(
         if k % per_cycle == 0:
             c = k // per_cycle
             torque_f = physics.friction_torque_nm(
-                qd, p.coulomb_friction_nm, p.viscous_friction_nm_s_per_rad
+                qd,
+                p.coulomb_friction_nm,
+                p.viscous_friction_nm_s_per_rad,
+                p.identified_friction_scale,
             )
             if has_effects:
                 torque_f = torque_f + stack.joint_torque_nm(q, qd)
