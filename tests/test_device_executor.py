@@ -165,7 +165,9 @@ def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory, tmp_path
     assert f"Deadline misses {runs[0].deadline_misses}" in text
 
 
-def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_but_no_verdict(factory) -> None:
+def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_and_an_invalid_verdict(
+    factory,
+) -> None:
     system = make_job_system(MemoryHuey(immediate=True), factory)
     cid = _campaign(factory, system, {"model": "cb3", "faults": {"protective_stop": True}}, (0.0,))
     cj.queue_campaign(system, cid)
@@ -173,7 +175,10 @@ def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_but_no_verdict(fact
     assert run.status == "interrupted"
     assert run.stop_reason == "protective_stop"
     assert "fail-safe stop: protective_stop" in run.error
-    assert run.verdict is None and run.metrics is not None
+    # issue #10: every run is valid or invalid; a fail-safe stop is invalid, never pass/fail
+    assert run.verdict["label"] == "invalid" and run.metrics is not None
+    ids = [r["id"] for r in run.verdict["validity"]["reasons"]]
+    assert "stopped_otherwise" in ids
     assert run.stop_time_s == pytest.approx(0.0, abs=0.02)  # at the first cycle
     with factory() as s:
         assert repo.list_series(s, run.id)  # the data is kept
@@ -203,7 +208,10 @@ def test_operator_stop_while_running_keeps_the_data(factory) -> None:
     assert run.stop_reason == "operator_stop"
     assert 0.1 < run.stop_time_s < 2.0  # during the approach, before the contact at ≈ 2.5 s
     assert run.metrics["peak_force_n"] < 5.0  # stopped before touching the surrogate
-    assert run.verdict is None
+    # issue #10: invalid (operator stop, no contact), never pass/fail
+    assert run.verdict["label"] == "invalid"
+    ids = [r["id"] for r in run.verdict["validity"]["reasons"]]
+    assert "stopped_otherwise" in ids and "no_contact" in ids
     with factory() as s:
         assert repo.list_series(s, run.id)
 

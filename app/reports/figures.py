@@ -121,8 +121,12 @@ def fig10_svg(conditions: Sequence[dict[str, Any]], region: BodyRegion) -> bytes
         fig = Figure(figsize=(WIDTH_IN, 2.6), layout="constrained")
         ax_f, ax_d = fig.subplots(1, 2)
         for comp, color, marker in ((False, COLOR_OFF, "o"), (True, COLOR_ON, "s")):
-            rows = sorted(
-                (c for c in conditions if bool(c["compensation"]) == comp),
+            rows = sorted(  # a condition whose runs are all invalid has no mean to plot
+                (
+                    c
+                    for c in conditions
+                    if bool(c["compensation"]) == comp and c.get("force_mean_n") is not None
+                ),
                 key=lambda c: (c["speed_deg_s"], c["drift_ma_s"]),
             )
             if not rows:
@@ -146,7 +150,14 @@ def fig10_svg(conditions: Sequence[dict[str, Any]], region: BodyRegion) -> bytes
         ax_f.set_ylabel("steady-state force (N)")
         ax_d.set_ylabel("steady-state deformation (mm)")
         limit = region.force_quasi_static_n
-        top = max((c["force_mean_n"] + (c["force_sd_n"] or 0.0) for c in conditions), default=0.0)
+        top = max(
+            (
+                c["force_mean_n"] + (c["force_sd_n"] or 0.0)
+                for c in conditions
+                if c.get("force_mean_n") is not None
+            ),
+            default=0.0,
+        )
         if top >= 0.6 * limit:
             ax_f.axhline(limit, color=COLOR_LIMIT, ls="--", lw=0.8, label=f"limit {limit:g} N")
             ax_f.set_title(f"Steady-state force (quasi-static limit {limit:g} N)")

@@ -354,7 +354,7 @@ def trace_of(session: Session, run: Run) -> Trace | None:
 def representative_runs(runs: Sequence[Run], max_drifts: int = 3) -> list[Run]:
     """Fig. 9's runs: the first repetition of the lowest, a middle and the highest drift rate,
     compensation off and on (done evaluation runs at the most common speed)."""
-    ev = summaries.evaluation_runs(runs)
+    ev, _ = summaries.split_invalid(summaries.evaluation_runs(runs))
     if not ev:
         return []
     speeds = [r.speed_deg_s for r in ev]

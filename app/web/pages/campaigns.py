@@ -319,6 +319,8 @@ def _representatives(rows: list[dict[str, Any]], runs: list[Run]) -> list[dict[s
     by_id = {r.id: r for r in runs}
     out = []
     for row in rows:
+        if not row["run_ids"]:  # every run of the condition is invalid
+            continue
         rid = min(row["run_ids"])
         run = by_id[rid]
         out.append(
