@@ -13,7 +13,11 @@ import numpy as np
 
 from .calibration import DeviceCalibration, LinearFit
 from .geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_kg_m2
-from .physics import surrogate_indentation_m
+from .physics import (
+    UR10_J1_INERTIA_A_S2_PER_RAD,
+    UR10_J1_TORQUE_CONSTANT_NM_PER_A,
+    surrogate_indentation_m,
+)
 from .units import deg_to_rad
 
 _LEVER_ARM_M = contact_lever_arm_m(PAPER_POSE_DEG)
@@ -39,6 +43,9 @@ class PlantParams:
     coulomb_friction_nm: float | np.ndarray = 25.0
     #: Viscous friction b (N·m·s/rad).
     viscous_friction_nm_s_per_rad: float | np.ndarray = 30.0
+    #: Scale s of the identified UR10 sigmoid friction τ_id(q̇) added to the Coulomb + viscous
+    #: terms (physics.friction_torque_nm): 0 in the paper-fit preset, 1 in ur10-identified.
+    identified_friction_scale: float | np.ndarray = 0.0
     #: Velocity-servo first-order lag τ_v (s) and acceleration limit (rad/s², the speedj `a`):
     #: 1 rad/s² keeps the start transient (J·q̈/k_t) well below the stop threshold at 7 °/s.
     servo_time_constant_s: float | np.ndarray = 0.05
@@ -73,6 +80,15 @@ class PlantParams:
                     f"{n_runs} runs"
                 ) from exc
         return PlantParams(**values)
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> PlantParams:
+        """The baseline of a named preset (:data:`BASELINE_PRESETS`), with ``overrides``."""
+        if name not in BASELINE_PRESETS:
+            raise ValueError(
+                f"unknown baseline preset {name!r}; choose one of {', '.join(BASELINE_PRESETS)}"
+            )
+        return cls(**{**BASELINE_PRESETS[name], **overrides})
 
     def run(self, i: int) -> PlantParams:
         """Scalar parameters of run ``i`` (after :meth:`broadcast`)."""
@@ -109,3 +125,23 @@ def twin_device_calibration(plant: PlantParams | None = None) -> DeviceCalibrati
         deformation_fit=LinearFit(float(slope), float(intercept), float(r2)),
         source="virtual indentation test on the twin's surrogate (20–60 N)",
     )
+
+
+#: Baseline presets (overrides of the PlantParams defaults). ``paper-fit``: the defaults,
+#: calibrated to the paper's summary numbers (Coulomb-dominated friction ≈ 1.1–1.3 A at
+#: 1–7 °/s, k_t 22.7 N·m/A). ``ur10-identified``: friction, inertia and current gain of a real
+#: UR10's joint 1 identified at current level (Petrone et al., IEEE TII 2025: sigmoid friction
+#: 0.03 / 0.30 / 0.55 A at 1 / 4 / 7 °/s, J = 0.623 A·s²/rad × 13.58 N·m/A ≈ 8.46 kg·m²,
+#: k_t 13.58 N·m/A); contact, servo, stop and sensor as in paper-fit. The two conflict: under
+#: the identified model the paper's 1.21 A hold current means ≈ 28 N, and 47 N needs ≈ 2.0 A,
+#: above the paper's own 1.75 A stop threshold (README, "Baseline presets").
+BASELINE_PRESETS: dict[str, dict[str, float]] = {
+    "paper-fit": {},
+    "ur10-identified": {
+        "inertia_kg_m2": UR10_J1_INERTIA_A_S2_PER_RAD * UR10_J1_TORQUE_CONSTANT_NM_PER_A,
+        "torque_constant_nm_per_a": UR10_J1_TORQUE_CONSTANT_NM_PER_A,
+        "coulomb_friction_nm": 0.0,
+        "viscous_friction_nm_s_per_rad": 0.0,
+        "identified_friction_scale": 1.0,
+    },
+}

@@ -7,11 +7,48 @@ from __future__ import annotations
 
 import numpy as np
 
+#: UR10 joint 1 friction identified at current level (Petrone, Ferrentino, Chiacchio, IEEE TII
+#: 2025; shared/reference/ur10_rtde_fdc2214.md): i_f(ω) = f_v·ω + f_o + f_c/(1 + e^(−α(ω + ν))).
+UR10_J1_FRICTION = {
+    "f_v_a_s_per_rad": 1.0640,
+    "f_o_a": -1.0066,
+    "f_c_a": 2.0506,
+    "alpha_s_per_rad": 7.947,
+    "nu_rad_s": -0.01848,
+}
+#: The identification's current → torque gain of joint 1 (N·m/A).
+UR10_J1_TORQUE_CONSTANT_NM_PER_A = 13.5841
+#: The identification's joint-1 inertia in current units at the paper's pose (A·s²/rad).
+UR10_J1_INERTIA_A_S2_PER_RAD = 0.623
 
-def friction_torque_nm(qd_rad_s, coulomb_nm, viscous_nm_s_per_rad):
-    """Joint friction τ_f = τ_c·sign(q̇) + b·q̇ while moving, exactly 0 at standstill (N·m)."""
+
+def identified_friction_torque_nm(qd_rad_s):
+    """The identified UR10 joint-1 friction as a torque (N·m) at speed ``qd_rad_s`` (rad/s).
+
+    Sigmoid + viscous in current units (:data:`UR10_J1_FRICTION`) times the identification's
+    own gain: ≈ 0.03 / 0.30 / 0.55 A (0.4 / 4.1 / 7.5 N·m) at 1 / 4 / 7 °/s. Not zeroed at
+    standstill here (see :func:`friction_torque_nm`).
+    """
+    w = np.asarray(qd_rad_s, dtype=float)
+    p = UR10_J1_FRICTION
+    i_f = (
+        p["f_v_a_s_per_rad"] * w
+        + p["f_o_a"]
+        + p["f_c_a"] / (1.0 + np.exp(-p["alpha_s_per_rad"] * (w + p["nu_rad_s"])))
+    )
+    return UR10_J1_TORQUE_CONSTANT_NM_PER_A * i_f
+
+
+def friction_torque_nm(qd_rad_s, coulomb_nm, viscous_nm_s_per_rad, identified_scale=0.0):
+    """Joint friction while moving, exactly 0 at standstill (N·m):
+    τ_f = τ_c·sign(q̇) + b·q̇ + s·τ_id(q̇), with τ_id the identified UR10 sigmoid model
+    (:func:`identified_friction_torque_nm`) scaled by ``identified_scale`` s (0: the paper-fit
+    Coulomb + viscous form; 1 with τ_c = b = 0: the identified robot)."""
     qd = np.asarray(qd_rad_s, dtype=float)
-    return np.where(qd != 0.0, coulomb_nm * np.sign(qd) + viscous_nm_s_per_rad * qd, 0.0)
+    tau = coulomb_nm * np.sign(qd) + viscous_nm_s_per_rad * qd
+    if np.any(np.asarray(identified_scale) != 0.0):
+        tau = tau + identified_scale * identified_friction_torque_nm(qd)
+    return np.where(qd != 0.0, tau, 0.0)
 
 
 def indentation_m(q_rad, contact_angle_rad, lever_arm_m):

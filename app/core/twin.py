@@ -177,7 +177,9 @@ def simulate(
                 current = current + stack.current_offset_a(t)
             current_raw = current + i_noise[:, c]
             out = ctrl.step(t, q, qd, current_raw)
-            v_cmd = out["v_cmd_rad_s"]
+            # a stop acts through braking: until braking starts (a stop latency) the joint
+            # follows the last command it had
+            v_cmd = np.where(ctrl.stopped, v_cmd, out["v_cmd_rad_s"])
             rec.robot(c, t, q, qd, current_raw, out)
         braking = ctrl.stopped & (t >= ctrl.stop_time_s + stop_delay - 1e-12)
         if k % per_sensor == 0:

@@ -41,6 +41,7 @@ class TwinJoint1:
         self._kt = _f(plant.torque_constant_nm_per_a)
         self._tc = _f(plant.coulomb_friction_nm)
         self._b = _f(plant.viscous_friction_nm_s_per_rad)
+        self._s_id = _f(plant.identified_friction_scale)
         self._tau = _f(plant.servo_time_constant_s)
         self._servo_limit = _f(plant.servo_accel_limit_rad_s2)
         self._qc = _f(plant.contact_angle_rad)
@@ -70,7 +71,7 @@ class TwinJoint1:
 
     def current_a(self) -> float:
         """Noise-free motor current at the current state (previous step's q̈), A."""
-        friction = _f(physics.friction_torque_nm(self.qd_rad_s, self._tc, self._b))
+        friction = _f(physics.friction_torque_nm(self.qd_rad_s, self._tc, self._b, self._s_id))
         return _f(
             physics.motor_current_a(
                 self._j, self.qdd_rad_s2, friction, self._r, self.force_n, self._kt

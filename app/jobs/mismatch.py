@@ -379,7 +379,13 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 def fmt(value: Any, sig: int = 3, unit: str = "") -> str:
     """A number with ``sig`` significant digits (×10ⁿ outside 10⁻³–10⁵), typographic minus,
-    and its unit; an em dash when missing or not finite."""
+    and its unit; an em dash when missing or not finite. Text is returned as it is; a list
+    (a per-run parameter) as its values joined by commas."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, list | tuple):
+        text = ", ".join(fmt(v, sig) for v in value) or "—"
+        return f"{text} {unit}" if unit and unit != "1" else text
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         return "—"
     v = float(value)

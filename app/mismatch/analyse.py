@@ -41,7 +41,15 @@ from ..core.effects_library import (
     effect_magnitude,
 )
 from ._blas import single_threaded_blas
-from .fit import EXTENSION_SPECS, TwinFit, data_noise, effect_specs, estimate_noise
+from .fit import (
+    EXTENSION_SPECS,
+    PRESETS,
+    TwinFit,
+    data_noise,
+    effect_specs,
+    estimate_noise,
+    identifiability,
+)
 from .locate import PHASE_NAMES, PHASES, Location, locate, run_phases
 from .replay import BASELINE_PARAMETERS, CHANNEL_UNITS, CHANNELS, RunData, run_data_from_bundle
 
@@ -70,7 +78,11 @@ class MismatchAnalyser:
         refit_nfev: int = 50,
         strong_bic: float = 2000.0,
         min_cell_reduction: float = 0.15,
+        preset: str = "auto",
+        null_rms_ratio: float = 1.1,
     ):
+        self.preset = preset
+        self.null_rms_ratio = null_rms_ratio
         self.candidates = candidates
         self.max_effects = max_effects
         self.cell_threshold = cell_threshold
@@ -95,12 +107,26 @@ class MismatchAnalyser:
         runs = list(runs)
         self.runs_ = runs
         noise0 = data_noise(runs)
-        # plain least squares first: from a far start the robust loss can wander to bounds
-        start = TwinFit(loss="linear", max_nfev=self.baseline_nfev).fit(runs, noise0)
-        first = TwinFit(max_nfev=self.baseline_nfev).fit(runs, noise0, init=start.params_)
+        presets = PRESETS if self.preset == "auto" else (self.preset,)
+        self.preset_scores_ = {}
+        start = None
+        for preset in presets:
+            # plain least squares first: from a far start the robust loss can wander to bounds;
+            # with preset "auto" the friction form whose plain fit has the lower BIC goes on
+            cand = TwinFit(loss="linear", preset=preset, max_nfev=self.baseline_nfev).fit(
+                runs, noise0
+            )
+            self.preset_scores_[preset] = float(cand.bic_)
+            if start is None or cand.bic_ < start.bic_:
+                start = cand
+        assert start is not None
+        self.preset_ = start.preset
+        first = self._twin_fit(max_nfev=self.baseline_nfev).fit(runs, noise0, init=start.params_)
         self.noise_, self.phi_ = estimate_noise(first.residuals_)
         raw, _ = estimate_noise(first.residuals_, floors=False)
-        base = TwinFit(max_nfev=self.baseline_nfev).fit(runs, self.noise_, init=first.params_)
+        base = self._twin_fit(max_nfev=self.baseline_nfev).fit(
+            runs, self.noise_, init=first.params_
+        )
         self.expected_chi2_ = float(
             sum(
                 sum(r[ch].size for r in base.residuals_) * (raw[ch] / self.noise_[ch]) ** 2
@@ -123,6 +149,12 @@ class MismatchAnalyser:
         if self.holdout and folds:
             fold_fits = self._fold_fits(current, (), (), folds)
         significant = self.location_before_.significant_cells(self.cell_threshold)
+        rms0 = _rms(base.residuals_)
+        self.within_noise_ = all(
+            rms0[ch] <= self.null_rms_ratio * self.noise_[ch] for ch in CHANNELS
+        )
+        if self.within_noise_:
+            significant = []  # every channel at the noise: nothing to explain
         while significant and len(selected) < self.max_effects:
             options = [(c, False) for c in self.candidates if c not in selected]
             options += [(c, True) for c in selected if c in EXTENSION_SPECS and c not in extended]
@@ -172,7 +204,7 @@ class MismatchAnalyser:
                 ok = sc["delta_bic"] > self.delta_bic_threshold
                 if ok:
                     # did the candidate only help the optimiser out of a local minimum?
-                    alone = TwinFit(
+                    alone = self._twin_fit(
                         effects=list(selected), extended=list(extended), max_nfev=self.refit_nfev
                     ).fit(self.runs_, self.noise_, init=sc["fit"].params_)
                     if alone.bic_ - sc["fit"].bic_ <= self.delta_bic_threshold:
@@ -230,7 +262,7 @@ class MismatchAnalyser:
         self.effect_scores_ = self._effect_scores(selected)
         if selected:
             self.verdict_ = "explained"
-        elif self.location_after_.significant_cells(self.cell_threshold):
+        elif not self.within_noise_ and self.location_after_.significant_cells(self.cell_threshold):
             self.verdict_ = "unexplained"
         else:
             self.verdict_ = "none"
@@ -238,6 +270,10 @@ class MismatchAnalyser:
         return self
 
     # ----------------------------------------------------------------------------------------
+    def _twin_fit(self, **kw) -> TwinFit:
+        """A :class:`TwinFit` under the case's baseline preset."""
+        return TwinFit(preset=self.preset_, **kw)
+
     def _locate(self, fit: TwinFit) -> Location:
         return locate(self.runs_, fit.residuals_, self.noise_, self.phi_, self.phases_)
 
@@ -268,7 +304,7 @@ class MismatchAnalyser:
                 starts = [init, {**init, "stop_latency.delay_s": 0.08, "stop_decel_rad_s2": 2.0}]
         best = None
         for st in starts:
-            f = TwinFit(effects=list(effects), extended=list(extended), max_nfev=nfev).fit(
+            f = self._twin_fit(effects=list(effects), extended=list(extended), max_nfev=nfev).fit(
                 self.runs_, self.noise_, init=st
             )
             if best is None or f.cost_ < best.cost_:
@@ -313,7 +349,7 @@ class MismatchAnalyser:
         out = []
         for train, _ in folds:
             out.append(
-                TwinFit(
+                self._twin_fit(
                     effects=list(effects), extended=list(extended), max_nfev=self.refit_nfev
                 ).fit([self.runs_[i] for i in train], self.noise_, init=start.params_)
             )
@@ -382,9 +418,17 @@ class MismatchAnalyser:
             "rms_before": rms_b,
             "rms_after": rms_a,
             "noise_floor": dict(self.noise_),
-            "baseline_parameters": {k: before.params_[k] for k in BASELINE_PARAMETERS},
+            "baseline_parameters": {
+                **{k: before.params_[k] for k in BASELINE_PARAMETERS},
+                "preset": self.preset_,
+            },
             "baseline_uncertainty": {k: before.uncertainty_[k] for k in BASELINE_PARAMETERS},
             "final_baseline_parameters": {k: after.params_[k] for k in BASELINE_PARAMETERS},
+            "preset": self.preset_,
+            "preset_bic_plain_fit": dict(self.preset_scores_),
+            "baseline_fixed": sorted(before.fixed_),
+            "identifiability": identifiability(before),
+            "within_noise": self.within_noise_,
             "units": {
                 "channels": dict(CHANNEL_UNITS),
                 "baseline_parameters": {k: u for k, (u, _) in BASELINE_PARAMETERS.items()},

@@ -46,23 +46,67 @@ from .replay import CONTACT_ORDER
 KINDS = ("null", "single", "pair")
 
 
-def draw_plant(rng: np.random.Generator) -> PlantParams:
-    """Random baseline parameters around the twin's calibrated defaults."""
+def draw_plant(rng: np.random.Generator, *, vary_all: bool = True) -> PlantParams:
+    """Random baseline parameters around the twin's calibrated defaults.
+
+    ``vary_all`` (the benchmark's default) also draws what a recording does not state: the
+    velocity servo's lag (0.02–0.12 s) and acceleration limit (0.5–2 rad/s²), the friction form
+    (Coulomb + viscous, or the identified UR10 sigmoid with its own k_t and inertia, 50/50) and
+    current noise 0.01–0.03 A. Without it, the twin's own servo and friction form (the draws of
+    earlier rounds).
+    """
     u = rng.uniform
-    return PlantParams(
-        inertia_kg_m2=joint1_inertia_kg_m2(PAPER_POSE_DEG) * u(0.85, 1.15),
+    common = dict(
         lever_arm_m=contact_lever_arm_m(PAPER_POSE_DEG),
-        torque_constant_nm_per_a=22.7 * u(0.9, 1.1),
-        coulomb_friction_nm=15.0 * u(0.7, 1.3),
-        viscous_friction_nm_s_per_rad=30.0 * u(0.5, 1.5),
         stop_decel_rad_s2=u(1.5, 3.0),
         contact_angle_rad=float(deg_to_rad(u(18.0, 22.0))),
         stiffness_a_n=10.6 * u(0.7, 1.4),
         stiffness_b_per_m=200.0 * u(0.85, 1.15),
-        current_noise_a=u(0.02, 0.04),
         sensor_gain_counts_per_n=1900.0 * u(0.8, 1.2),
         sensor_noise_counts=u(300.0, 700.0),
     )
+    if not vary_all:
+        return PlantParams(
+            inertia_kg_m2=joint1_inertia_kg_m2(PAPER_POSE_DEG) * u(0.85, 1.15),
+            torque_constant_nm_per_a=22.7 * u(0.9, 1.1),
+            coulomb_friction_nm=15.0 * u(0.7, 1.3),
+            viscous_friction_nm_s_per_rad=30.0 * u(0.5, 1.5),
+            current_noise_a=u(0.02, 0.04),
+            **common,
+        )
+    servo = dict(
+        servo_time_constant_s=u(0.02, 0.12),
+        servo_accel_limit_rad_s2=u(0.5, 2.0),
+        current_noise_a=u(0.01, 0.03),
+    )
+    if rng.random() < 0.5:
+        friction = dict(
+            inertia_kg_m2=joint1_inertia_kg_m2(PAPER_POSE_DEG) * u(0.85, 1.15),
+            torque_constant_nm_per_a=22.7 * u(0.9, 1.1),
+            coulomb_friction_nm=15.0 * u(0.7, 1.3),
+            viscous_friction_nm_s_per_rad=30.0 * u(0.5, 1.5),
+        )
+    else:
+        identified = PlantParams.preset("ur10-identified")
+        friction = dict(
+            inertia_kg_m2=float(identified.inertia_kg_m2) * u(0.85, 1.15),
+            torque_constant_nm_per_a=float(identified.torque_constant_nm_per_a) * u(0.9, 1.1),
+            coulomb_friction_nm=0.0,
+            viscous_friction_nm_s_per_rad=u(0.0, 5.0),
+            identified_friction_scale=u(0.8, 1.2),
+        )
+    return PlantParams(**common, **servo, **friction)
+
+
+def draw_recording(rng: np.random.Generator) -> dict[str, float]:
+    """What the recording chain adds: sensor clock offset (±5 ms) and stamp jitter (0–0.3 ms,
+    1 σ), encoder-level position noise (≈ 2e-6 rad)."""
+    u = rng.uniform
+    return {
+        "sensor_clock_offset_s": u(-0.005, 0.005),
+        "sensor_jitter_s": u(0.0, 3e-4),
+        "position_noise_rad": 2e-6 * u(0.5, 1.5),
+    }
 
 
 def draw_effect(
@@ -135,58 +179,125 @@ def _order(effects: Sequence[Effect]) -> list[Effect]:
     return sorted(effects, key=lambda e: rank.get(e.effect_id, -1))
 
 
-def generate(n_cases: int, seed: int, out: Path, *, alt_fraction: float = 0.5) -> list[dict]:
-    """Write ``n_cases`` cases under ``out/cases`` and their labels to ``out/labels``."""
-    from .simulate import simulate_case
+SIMULATORS = ("twin", "ivp")
 
+
+def case_simulator(i: int, simulators: Sequence[str] = SIMULATORS) -> str:
+    """Which simulator makes case ``i``: blocks of 6 cases alternate, so that each simulator
+    sees every kind (null/single/pair cycle with period 3) and every single effect id."""
+    return simulators[(i // 6) % len(simulators)]
+
+
+def case_ids(i: int, kind: str, rng: np.random.Generator) -> list[str]:
+    """The concealed effect ids of case ``i`` (singles cycle through the library)."""
+    if kind == "null":
+        return []
+    if kind == "single":
+        return [CANDIDATE_IDS[(i // 3) % len(CANDIDATE_IDS)]]
+    return [str(x) for x in rng.choice(CANDIDATE_IDS, 2, replace=False)]
+
+
+#: Redraws of a case whose runs stop before contact (a start transient above the threshold).
+MAX_REDRAWS = 20
+
+
+def generate(
+    n_cases: int,
+    seed: int,
+    out: Path,
+    *,
+    alt_fraction: float = 0.5,
+    simulators: Sequence[str] = SIMULATORS,
+    vary_all: bool = True,
+) -> list[dict]:
+    """Write ``n_cases`` cases under ``out/cases`` and their labels to ``out/labels``.
+
+    ``simulators``: the twin (``twin``) and/or the independent continuous-time simulator
+    (``ivp``, :mod:`app.mismatch.ivp_sim`), alternating in blocks (:func:`case_simulator`).
+    A draw whose runs stop before touching the surrogate is drawn again (a lab repeats it).
+    """
     labels = []
     for i in range(n_cases):
-        rng = np.random.default_rng([seed, i])
         kind = KINDS[i % 3]
-        plant = draw_plant(rng)
-        speeds = [2.0 + rng.uniform(-0.3, 0.3), 4.0, 6.0 + rng.uniform(-0.5, 0.5), 4.0]
-        drift_scale = float(rng.choice([30.0, 60.0, 90.0]))
-        drifts = [0.0, 0.0, drift_scale / 3.0, drift_scale]
-        if kind == "null":
-            ids: list[str] = []
-        elif kind == "single":
-            ids = [CANDIDATE_IDS[(i // 3) % len(CANDIDATE_IDS)]]
-        else:
-            ids = [str(x) for x in rng.choice(CANDIDATE_IDS, 2, replace=False)]
-        speeds_rad = deg_to_rad(np.asarray(speeds))
-        alts = [bool(rng.random() < alt_fraction) for _ in ids]
-        effects = [
-            draw_effect(eid, rng, plant, speeds_rad, alt)
-            for eid, alt in zip(ids, alts, strict=True)
-        ]
+        sim = case_simulator(i, simulators)
+        for attempt in range(MAX_REDRAWS):
+            rng = np.random.default_rng([seed, i] if attempt == 0 else [seed, i, attempt])
+            if sim == "ivp":
+                bundles, label = _ivp_case(rng, i, kind, seed * 100_003 + i)
+            else:
+                bundles, label = _twin_case(
+                    rng, i, kind, seed * 100_003 + i, alt_fraction, vary_all
+                )
+            if all(_touched_before_stop(b) for b in bundles):
+                break
         name = f"case_{i:04d}"
-        bundles = simulate_case(
-            plant, speeds, drifts, seed=seed * 100_003 + i, effects=_order(effects)
-        )
         write_case(bundles, out / "cases" / name, overwrite=True)
-        labels.append(
-            {
-                "case": name,
-                "kind": kind,
-                "effects": [
-                    {
-                        "id": e.effect_id,
-                        "form": type(e).__name__,
-                        "alternative": alt,
-                        "magnitude": effect_magnitude(e),
-                        "parameters": {
-                            k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                            for k, v in vars(e).items()
-                            if not k.startswith("_")
-                        },
-                    }
-                    for e, alt in zip(effects, alts, strict=True)
-                ],
-            }
-        )
+        labels.append({"case": name, "simulator": sim, "redraws": attempt, **label})
     (out / "labels").mkdir(parents=True, exist_ok=True)
     (out / "labels" / "labels.json").write_text(json.dumps(labels, indent=1, default=float))
     return labels
+
+
+def _touched_before_stop(bundle) -> bool:
+    """Whether the sensor saw contact (≥ 5 N by the device calibration) before the stop."""
+    m = bundle.meta
+    if m.stop_time_s is None:
+        return True
+    dc = bundle.delta_counts()
+    st = bundle.sensor_t_s
+    force = dc * float(m.force_fit[0])
+    base = float(np.median(force[st <= st[0] + 0.5]))
+    before = st <= float(m.stop_time_s)
+    return bool(np.any(force[before] - base > 5.0))
+
+
+def _ivp_case(rng, i: int, kind: str, seed: int):
+    from .ivp_sim import generate_ivp_case
+
+    bundles, label = generate_ivp_case(rng, kind, case_ids(i, kind, rng), seed=seed)
+    return bundles, {k: v for k, v in label.items() if k not in ("case", "simulator")}
+
+
+def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all: bool):
+    from .simulate import simulate_case
+
+    plant = draw_plant(rng, vary_all=vary_all)
+    recording = draw_recording(rng) if vary_all else {}
+    speeds = [2.0 + rng.uniform(-0.3, 0.3), 4.0, 6.0 + rng.uniform(-0.5, 0.5), 4.0]
+    drift_scale = float(rng.choice([30.0, 60.0, 90.0]))
+    drifts = [0.0, 0.0, drift_scale / 3.0, drift_scale]
+    ids = case_ids(i, kind, rng)
+    speeds_rad = deg_to_rad(np.asarray(speeds))
+    alts = [bool(rng.random() < alt_fraction) for _ in ids]
+    effects = [
+        draw_effect(eid, rng, plant, speeds_rad, alt) for eid, alt in zip(ids, alts, strict=True)
+    ]
+    bundles = simulate_case(plant, speeds, drifts, seed=seed, effects=_order(effects), **recording)
+    label = {
+        "kind": kind,
+        "baseline": {
+            **{k: float(np.asarray(v)) for k, v in vars(plant).items()},
+            **recording,
+            "friction_form": "sigmoid"
+            if float(np.asarray(plant.identified_friction_scale))
+            else "coulomb_viscous",
+        },
+        "effects": [
+            {
+                "id": e.effect_id,
+                "form": type(e).__name__,
+                "alternative": alt,
+                "magnitude": effect_magnitude(e),
+                "parameters": {
+                    k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                    for k, v in vars(e).items()
+                    if not k.startswith("_")
+                },
+            }
+            for e, alt in zip(effects, alts, strict=True)
+        ],
+    }
+    return bundles, label
 
 
 def _analyse_one(args: tuple[str, str]) -> dict:
@@ -323,6 +434,11 @@ def run_benchmark(n_cases: int, seed: int, out: str | Path, *, workers: int = 2)
     t_gen = time.perf_counter() - t0
     results = run_blind(out, [lab["case"] for lab in labels], workers=workers)
     scores = score(labels, results)
+    scores["by_simulator"] = {
+        sim: score(subset, results)
+        for sim in SIMULATORS
+        if (subset := [lab for lab in labels if lab.get("simulator", "twin") == sim])
+    }
     scores.update(
         {
             "seed": seed,

@@ -9,6 +9,17 @@ velocity and sensor counts. Known conditions (speed, stop time, drift, sensor ca
 pose → lever arm) come from run.json and are not fitted. The sensor gain has a Gaussian prior
 at the device calibration's value: without it the force scale is unobservable (scaling a, the
 gain, k_t, J and the friction together leaves every channel unchanged).
+
+What a recording does not state is fitted as **nuisance parameters** with physical bounds
+(:data:`~app.mismatch.replay.NUISANCE_PARAMETERS`): the velocity servo's lag and acceleration
+limit (unless run.json states them), the clock offset of the sensor stream, a per-run encoder
+zero offset (with a Gaussian prior at 0: their mean trades off against the contact angle). The
+current reading's scale is not a separate parameter: it enters only as k_t / scale, so the
+fitted k_t is the effective one (:func:`identifiability` says so).
+
+**Presets** (:data:`PRESETS`) fix the friction form: ``paper-fit`` fits τ_c and b of Coulomb +
+viscous friction; ``ur10-identified`` fits the scale s of the identified UR10 sigmoid friction
+and an added viscous b (τ_c = 0). Either way two friction parameters.
 """
 
 from __future__ import annotations
@@ -19,7 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from .replay import BASELINE_PARAMETERS, CHANNELS, EffectTerm, RunData, replay
+from ..core.physics import identified_friction_torque_nm
+from .replay import (
+    BASELINE_PARAMETERS,
+    CHANNELS,
+    NUISANCE_PARAMETERS,
+    EffectTerm,
+    RunData,
+    replay,
+)
 
 #: Noise floors (channel units): encoder / quantisation resolution when the data are cleaner.
 NOISE_FLOORS: Mapping[str, float] = {
@@ -41,6 +60,21 @@ class ParamSpec:
     init: float
     log: bool = False
     per_run: bool = False
+    #: Gaussian prior (mean, SD) added to the residuals, or None.
+    prior: tuple[float, float] | None = None
+
+
+#: Baseline presets of the analysis (friction form; see the module docstring).
+PRESETS: tuple[str, ...] = ("paper-fit", "ur10-identified")
+
+#: Bounds of the nuisance parameters: servo lag (s), acceleration limit (rad/s²), sensor clock
+#: offset (s; a larger constant lag is the ``stream_latency`` effect), per-run encoder offset
+#: (rad) and the SD of its prior at 0 (≈ 0.6 mm of arc at the elbow).
+SERVO_LAG_BOUNDS_S = (0.005, 0.4)
+SERVO_ACCEL_BOUNDS_RAD_S2 = (0.2, 20.0)
+CLOCK_OFFSET_BOUND_S = 0.012
+ENCODER_OFFSET_BOUND_RAD = 0.005
+ENCODER_OFFSET_PRIOR_SD_RAD = 1e-3
 
 
 #: Fitter-side parameters of each candidate (bounds wider than the physical ranges).
@@ -93,8 +127,13 @@ def effect_specs(effect_id: str, extended: bool = False) -> tuple[ParamSpec, ...
     return EFFECT_SPECS[effect_id] + (EXTENSION_SPECS[effect_id] if extended else ())
 
 
-def baseline_specs(runs: Sequence[RunData], noise: Mapping[str, float]) -> list[ParamSpec]:
-    """Baseline parameters with data-driven starting values and physical bounds."""
+def baseline_specs(
+    runs: Sequence[RunData], noise: Mapping[str, float], preset: str = "paper-fit"
+) -> tuple[list[ParamSpec], dict[str, float]]:
+    """Baseline parameters with data-driven starting values and physical bounds, and the
+    values the ``preset`` (or run.json) fixes: (free specs, fixed name → value)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown baseline preset {preset!r}; choose one of {', '.join(PRESETS)}")
     r = runs[0].lever_arm_m
     gain = float(np.median([run.sensor_gain_cal_counts_per_n for run in runs]))
     qc = _contact_angle_guess(runs, noise["sensor"], gain)
@@ -112,12 +151,26 @@ def baseline_specs(runs: Sequence[RunData], noise: Mapping[str, float]) -> list[
         if f > 5 and i > 0.05:
             kts.append(r * f / i)
     kt = float(np.clip(np.median(kts), 8, 50)) if kts else 22.7
-    # free motion: I·k_t ≈ τ_c + b·ω across speeds
-    tau_c, b = _friction_guess(runs, kt, qc)
-    return [
+    fixed: dict[str, float] = {}
+    if preset == "paper-fit":
+        # free motion: I·k_t ≈ τ_c + b·ω across speeds
+        tau_c, b = _friction_guess(runs, kt, qc)
+        friction = [
+            ParamSpec("coulomb_friction_nm", "N·m", 0.0, 80.0, tau_c),
+            ParamSpec("viscous_friction_nm_s_per_rad", "N·m·s/rad", 0.0, 500.0, b),
+        ]
+        fixed["identified_friction_scale"] = 0.0
+    else:
+        # free motion: I·k_t ≈ s·τ_id(ω) + b·ω across speeds
+        s_id, b = _identified_friction_guess(runs, kt, qc)
+        friction = [
+            ParamSpec("identified_friction_scale", "1", 0.0, 6.0, s_id),
+            ParamSpec("viscous_friction_nm_s_per_rad", "N·m·s/rad", -30.0, 500.0, b),
+        ]
+        fixed["coulomb_friction_nm"] = 0.0
+    specs = [
         ParamSpec("inertia_kg_m2", "kg·m²", 0.5, 40.0, j0),
-        ParamSpec("coulomb_friction_nm", "N·m", 0.0, 80.0, tau_c),
-        ParamSpec("viscous_friction_nm_s_per_rad", "N·m·s/rad", 0.0, 500.0, b),
+        *friction,
         ParamSpec("torque_constant_nm_per_a", "N·m/A", 3.0, 80.0, kt),
         ParamSpec("contact_angle_rad", "rad", qc - 0.1, qc + 0.1, qc),
         ParamSpec("stiffness_a_n", "N", 0.2, 200.0, 10.6, log=True),
@@ -126,6 +179,52 @@ def baseline_specs(runs: Sequence[RunData], noise: Mapping[str, float]) -> list[
         ParamSpec("stop_decel_rad_s2", "rad/s²", 0.1, 30.0, a_stop, log=True),
         ParamSpec("current_offset_a", "A", -1.0, 1.0, 0.0),
     ]
+    specs += _nuisance_specs(runs, fixed)
+    return specs, fixed
+
+
+def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[ParamSpec]:
+    """Specs of the nuisance parameters; what every run's run.json states goes to ``fixed``."""
+    out = []
+    stated = [r.meta.get("servo") or {} for r in runs]
+    for name, bounds, start in (
+        ("servo_time_constant_s", SERVO_LAG_BOUNDS_S, 0.05),
+        ("servo_accel_limit_rad_s2", SERVO_ACCEL_BOUNDS_RAD_S2, _servo_accel_guess(runs)),
+    ):
+        values = [st.get(name) for st in stated]
+        if all(v is not None for v in values):
+            fixed[name] = float(np.median(values))
+        else:
+            unit = "s" if name.endswith("_s") else "rad/s²"
+            out.append(ParamSpec(name, unit, *bounds, float(np.clip(start, *bounds)), log=True))
+    out.append(ParamSpec("clock_offset_s", "s", -CLOCK_OFFSET_BOUND_S, CLOCK_OFFSET_BOUND_S, 0.0))
+    if len(runs) > 1:
+        out.append(
+            ParamSpec(
+                "encoder_offset_rad",
+                "rad",
+                -ENCODER_OFFSET_BOUND_RAD,
+                ENCODER_OFFSET_BOUND_RAD,
+                0.0,
+                per_run=True,
+                prior=(0.0, ENCODER_OFFSET_PRIOR_SD_RAD),
+            )
+        )
+    else:
+        fixed["encoder_offset_rad"] = 0.0
+    return out
+
+
+def _servo_accel_guess(runs: Sequence[RunData]) -> float:
+    """The start ramp's steepest velocity slope (rad/s²), median over runs."""
+    vals = []
+    for run in runs:
+        sel = run.t_s < 1.0
+        if sel.sum() < 5:
+            continue
+        dv = np.diff(run.qd_rad_s[sel]) / np.diff(run.t_s[sel])
+        vals.append(float(np.percentile(dv, 90)))
+    return float(np.median(vals)) if vals else 1.0
 
 
 def _contact_angle_guess(runs, sigma_counts: float, gain: float) -> float:
@@ -154,7 +253,8 @@ def _stop_decel_guess(runs) -> float:
     return float(np.clip(np.median(vals), 0.2, 25.0)) if vals else 2.0
 
 
-def _friction_guess(runs, kt: float, qc: float) -> tuple[float, float]:
+def _free_motion_levels(runs, kt: float, qc: float) -> tuple[list[float], list[float]]:
+    """(set speed rad/s, median free-motion current × k_t N·m) per run."""
     w, y = [], []
     for run in runs:
         sel = (run.t_s > 0.3) & (run.q_rad < qc - 0.002)
@@ -163,6 +263,11 @@ def _friction_guess(runs, kt: float, qc: float) -> tuple[float, float]:
         if sel.sum() > 5:
             w.append(run.speed_rad_s)
             y.append(np.median(run.current_a[sel]) * kt)
+    return w, y
+
+
+def _friction_guess(runs, kt: float, qc: float) -> tuple[float, float]:
+    w, y = _free_motion_levels(runs, kt, qc)
     if len(set(np.round(w, 6))) >= 2:
         b, tau_c = np.polyfit(w, y, 1)
         if b >= 0 and tau_c >= 0:
@@ -170,6 +275,19 @@ def _friction_guess(runs, kt: float, qc: float) -> tuple[float, float]:
     if y:
         return float(max(np.mean(y) - 30.0 * np.mean(w), 0.0)), 30.0
     return 15.0, 30.0
+
+
+def _identified_friction_guess(runs, kt: float, qc: float) -> tuple[float, float]:
+    """Scale s of the identified sigmoid and added viscous b from the free-motion levels."""
+    w, y = _free_motion_levels(runs, kt, qc)
+    if not y:
+        return 1.0, 0.0
+    tid = identified_friction_torque_nm(np.asarray(w))
+    if len(set(np.round(w, 6))) >= 2:
+        (s_id, b), *_ = np.linalg.lstsq(np.column_stack([tid, w]), np.asarray(y), rcond=None)
+        if s_id >= 0:
+            return float(min(s_id, 6.0)), float(np.clip(b, -30.0, 500.0))
+    return float(np.clip(np.mean(y) / max(np.mean(tid), 1e-6), 0.0, 6.0)), 0.0
 
 
 class _Problem:
@@ -183,15 +301,21 @@ class _Problem:
         noise: Mapping[str, float],
         gain_prior: tuple[float, float],
         extended: Sequence[str] = (),
+        fixed: Mapping[str, float] | None = None,
     ):
         self.runs = list(runs)
+        self.fixed = dict(fixed or {})
         self.effects = tuple(effects)
         self.extended = tuple(extended)
         self.noise = dict(noise)
         self.gain_prior = gain_prior
         self.entries: list[tuple[str | None, ParamSpec, int | None]] = []
         for s in specs:
-            self.entries.append((None, s, None))
+            if s.per_run:
+                for i in range(len(self.runs)):
+                    self.entries.append((None, s, i))
+            else:
+                self.entries.append((None, s, None))
         for eid in self.effects:
             for s in effect_specs(eid, eid in self.extended):
                 if s.per_run:
@@ -225,19 +349,19 @@ class _Problem:
         return np.array(lo), np.array(hi)
 
     def unpack(self, values: np.ndarray) -> tuple[dict[str, float], list[EffectTerm]]:
-        base: dict[str, float] = {}
+        base: dict = dict(self.fixed)
         eff: dict[str, dict] = {eid: {} for eid in self.effects}
-        per_run: dict[tuple[str, str], np.ndarray] = {}
+        per_run: dict[tuple[str | None, str], np.ndarray] = {}
         for (eid, s, i), v in zip(self.entries, values, strict=True):
-            if eid is None:
-                base[s.name] = float(v)
-            elif i is None:
-                eff[eid][s.name] = float(v)
-            else:
+            if i is not None:
                 arr = per_run.setdefault((eid, s.name), np.zeros(len(self.runs)))
                 arr[i] = v
+            elif eid is None:
+                base[s.name] = float(v)
+            else:
+                eff[eid][s.name] = float(v)
         for (eid, name), arr in per_run.items():
-            eff[eid][name] = arr
+            (base if eid is None else eff[eid])[name] = arr
         return base, [EffectTerm(eid, eff[eid]) for eid in self.effects]
 
     def predict(self, values: np.ndarray) -> list[dict[str, np.ndarray]]:
@@ -268,7 +392,19 @@ class _Problem:
         base, _ = self.unpack(values)
         g0, sd = self.gain_prior
         parts.append(np.array([(base["sensor_gain_counts_per_n"] - g0) / sd]))
+        parts.append(self.prior_residuals(values))
         return np.concatenate(parts)
+
+    def prior_residuals(self, values: np.ndarray) -> np.ndarray:
+        """(value − mean)/SD of every parameter that has a Gaussian prior."""
+        return np.array(
+            [
+                (v - s.prior[0]) / s.prior[1]
+                for (_, s, _), v in zip(self.entries, values, strict=True)
+                if s.prior is not None
+            ],
+            float,
+        )
 
 
 class TwinFit:
@@ -289,12 +425,14 @@ class TwinFit:
         effects: Sequence[str] = (),
         *,
         extended: Sequence[str] = (),
+        preset: str = "paper-fit",
         loss: str = "soft_l1",
         f_scale: float = 3.0,
         max_nfev: int = 60,
         gain_prior_rel_sd: float = 0.02,
     ):
         self.effects = effects
+        self.preset = preset
         self.extended = extended
         self.loss = loss
         self.f_scale = f_scale
@@ -311,7 +449,9 @@ class TwinFit:
     ) -> TwinFit:
         """Fit to ``runs`` with per-channel ``noise`` (channel units). ``init``: starting values
         by name (e.g. a previous fit's ``params_``) overriding the specs' starts."""
-        specs = list(base_specs) if base_specs is not None else baseline_specs(runs, noise)
+        specs, fixed = baseline_specs(runs, noise, self.preset)
+        if base_specs is not None:
+            specs = list(base_specs)
         gain0 = float(np.median([r.sensor_gain_cal_counts_per_n for r in runs]))
         prob = _Problem(
             runs,
@@ -320,6 +460,7 @@ class TwinFit:
             noise,
             (gain0, self.gain_prior_rel_sd * gain0),
             self.extended,
+            fixed,
         )
         x0 = self._start(prob, init or {})
         lo, hi = prob.bounds()
@@ -340,12 +481,16 @@ class TwinFit:
         self.nfev_ = int(sol.nfev)
         self.cost_ = float(sol.cost)
         self.chi2_ = float(np.sum(sol.fun**2))
-        self.n_obs_ = int(sol.fun.size - 1)
+        self.n_obs_ = int(sol.fun.size - 1 - prob.prior_residuals(values).size)
         self.n_params_ = int(values.size)
         self.bic_ = 2.0 * self.cost_ + self.n_params_ * np.log(self.n_obs_)
         self.values_ = values
         self.names_ = prob.names()
         self.params_, self.uncertainty_ = self._tables(prob, sol, values)
+        for k, v in prob.fixed.items():
+            self.params_.setdefault(k, v)
+            self.uncertainty_.setdefault(k, 0.0)
+        self.fixed_ = dict(prob.fixed)
         self.base_, self.terms_ = prob.unpack(values)
         self.prediction_ = prob.predict(values)
         self.residuals_ = prob.residual_blocks(values)
@@ -394,7 +539,7 @@ class TwinFit:
         params = {
             k: (float(np.mean(v)) if isinstance(v, list) else v) for k, v in self.params_.items()
         }
-        base = {k: params[k] for k in BASELINE_PARAMETERS}
+        base = {k: params[k] for k in BASELINE_PARAMETERS if k in params}
         terms = []
         for eid in self.effects:
             specs = effect_specs(eid, eid in self.extended)
@@ -453,3 +598,59 @@ def data_noise(runs: Sequence[RunData]) -> dict[str, float]:
     signal's own slope would bias the correlation of first differences."""
     sigma, _ = estimate_noise([run.observed() for run in runs], white=True)
     return sigma
+
+
+def identifiability(fit: TwinFit) -> dict[str, dict]:
+    """Which nuisance parameters the case pinned down (value, 1 SD, ``pinned`` and why).
+
+    Rule: a parameter is pinned when its 1-SD interval (from the Jacobian) spans less than a
+    tenth of its physical bounds (log-scaled ones: in log space) and it does not sit on a
+    bound; a per-run encoder offset when the data shrink its prior SD by half or more. The
+    current reading's scale is never separately identifiable: it enters only as k_t / scale.
+    """
+    specs = {s.name: s for eid, s, _ in fit.problem_.entries if eid is None}
+    out: dict[str, dict] = {}
+    for name in NUISANCE_PARAMETERS:
+        if name in fit.fixed_:
+            stated = name.startswith("servo_")
+            out[name] = {
+                "value": fit.fixed_[name],
+                "sd": 0.0,
+                "pinned": stated,
+                "note": "stated by run.json" if stated else "fixed (a single run)",
+            }
+            continue
+        s = specs[name]
+        v = np.asarray(fit.params_[name], float)
+        sd = np.asarray(fit.uncertainty_[name], float)
+        if s.prior is not None:
+            pinned = bool(np.all(sd <= 0.5 * s.prior[1]))
+            note = "data constrain it" if pinned else f"set by its prior (SD {s.prior[1]:.3g})"
+        else:
+            if s.log:
+                spread = float(np.max(sd / np.maximum(v, 1e-300)))
+                width = float(np.log(s.high / s.low))
+            else:
+                spread, width = float(np.max(sd)), s.high - s.low
+            at_bound = bool(np.any(np.isclose(v, s.low, rtol=1e-3, atol=1e-9)))
+            at_bound |= bool(np.any(np.isclose(v, s.high, rtol=1e-3, atol=1e-9)))
+            pinned = bool(np.isfinite(spread) and spread < 0.1 * width and not at_bound)
+            note = (
+                "at a bound"
+                if at_bound
+                else ("data constrain it" if pinned else "1 SD spans ≥ 10 % of its bounds")
+            )
+        out[name] = {
+            "value": v.tolist() if v.ndim else float(v),
+            "sd": sd.tolist() if sd.ndim else float(sd),
+            "pinned": pinned,
+            "note": note,
+        }
+    out["current_scale"] = {
+        "value": 1.0,
+        "sd": None,
+        "pinned": False,
+        "note": "not separately identifiable: the current reading's scale enters only as "
+        "k_t / scale, so torque_constant_nm_per_a is the effective value",
+    }
+    return out

@@ -7,8 +7,8 @@ motion has a closed form at the twin's 1 ms physics step:
 - before the stop: servo towards the set speed, acceleration-limited then geometric — or, where
   the recording's ``controller.csv`` shows commands that differ from the set speed (the
   compensator, a driver clamp), towards each recorded command for its robot cycle;
-- from the stop command: servo towards 0 (accel-limited, then geometric) until braking starts
-  (after the stop latency, 0 in the baseline), then constant deceleration a_stop to rest.
+- from the stop command: the last command holds until braking starts (after the stop latency,
+  0 in the baseline), then constant deceleration a_stop to rest.
 
 Position, indentation, force, current and sensor counts then follow on whole arrays, so one
 replay of a case costs milliseconds. The formulas reproduce :func:`app.core.twin.simulate`
@@ -31,6 +31,7 @@ from ..bundles import RunBundle
 from ..core.effects_library import _series_spring_force
 from ..core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2
 from ..core.params import PlantParams
+from ..core.physics import friction_torque_nm
 from ..core.units import deg_to_rad
 
 CHANNELS: tuple[str, ...] = ("current", "position", "velocity", "sensor")
@@ -129,6 +130,7 @@ def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -
             "has_commands": bool(
                 bundle.controller is not None and "v_cmd_deg_s" in bundle.controller
             ),
+            "servo": _stated_servo(m.extra),
         },
         n_steps=n_steps,
         robot_k=robot_k,
@@ -136,6 +138,23 @@ def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -
         cmd_rad_s=cmd,
         cmd_k=cmd_k,
     )
+
+
+def _stated_servo(extra: Mapping) -> dict[str, float]:
+    """Servo values a run.json states (optional object ``"servo"`` with
+    ``time_constant_s`` and/or ``accel_limit_rad_s2``), keyed as the baseline parameters."""
+    servo = extra.get("servo") if isinstance(extra, Mapping) else None
+    if not isinstance(servo, Mapping):
+        return {}
+    out = {}
+    for key, name in (
+        ("time_constant_s", "servo_time_constant_s"),
+        ("accel_limit_rad_s2", "servo_accel_limit_rad_s2"),
+    ):
+        v = servo.get(key)
+        if isinstance(v, int | float) and np.isfinite(v) and v > 0:
+            out[name] = float(v)
+    return out
 
 
 def _recorded_commands(
@@ -248,34 +267,56 @@ def _qd_profile(run: RunData, delay_steps: int, a_stop: float, tau: float, accel
         return _commanded(run, n, tau, accel, dt)
     ks = int(np.rint(run.stop_time_s / dt))
     kb = min(ks + delay_steps, n)
-    p1 = _commanded(run, ks, tau, accel, dt)
-    p2 = _servo(p1[-1], 0.0, kb - ks, tau, accel, dt)
-    qd_b = p2[-1]
+    p1 = _commanded(run, kb, tau, accel, dt)  # the last command holds until braking starts
+    qd_b = p1[-1]
     j = np.arange(n - kb + 1, dtype=float)
     p3 = (
         np.maximum(qd_b - j * a_stop * dt, 0.0)
         if qd_b >= 0
         else np.minimum(qd_b + j * a_stop * dt, 0.0)
     )
-    return np.concatenate((p1[:-1], p2[:-1], p3))
+    return np.concatenate((p1[:-1], p3))
 
 
 # --------------------------------------------------------------------------------------------
 # the replay model
 # --------------------------------------------------------------------------------------------
 
-#: Baseline parameters fitted per case: name → (unit, description).
+#: Baseline parameters of a case: name → (unit, description). The physical ones are fitted
+#: (or fixed by the preset, see :mod:`app.mismatch.fit`); the nuisance ones
+#: (:data:`NUISANCE_PARAMETERS`) are what a recording does not state and the fit estimates too.
 BASELINE_PARAMETERS: Mapping[str, tuple[str, str]] = {
     "inertia_kg_m2": ("kg·m²", "J about joint 1"),
     "coulomb_friction_nm": ("N·m", "Coulomb friction τ_c"),
     "viscous_friction_nm_s_per_rad": ("N·m·s/rad", "viscous friction b"),
-    "torque_constant_nm_per_a": ("N·m/A", "torque constant k_t"),
+    "identified_friction_scale": ("1", "scale of the identified UR10 sigmoid friction"),
+    "torque_constant_nm_per_a": ("N·m/A", "torque constant k_t (effective: k_t / reading scale)"),
     "contact_angle_rad": ("rad", "joint-1 angle at first contact q_c"),
     "stiffness_a_n": ("N", "surrogate a in F = a(e^{bx} − 1)"),
     "stiffness_b_per_m": ("1/m", "surrogate b"),
     "sensor_gain_counts_per_n": ("counts/N", "sensor gain"),
     "stop_decel_rad_s2": ("rad/s²", "stop deceleration"),
     "current_offset_a": ("A", "constant offset of the current reading"),
+    "servo_time_constant_s": ("s", "velocity servo lag τ_v (nuisance)"),
+    "servo_accel_limit_rad_s2": ("rad/s²", "velocity servo acceleration limit (nuisance)"),
+    "clock_offset_s": ("s", "sensor clock behind the robot clock (nuisance)"),
+    "encoder_offset_rad": ("rad", "per-run encoder zero offset (nuisance, one per run)"),
+}
+
+#: The nuisance parameters among :data:`BASELINE_PARAMETERS`.
+NUISANCE_PARAMETERS: tuple[str, ...] = (
+    "servo_time_constant_s",
+    "servo_accel_limit_rad_s2",
+    "clock_offset_s",
+    "encoder_offset_rad",
+)
+
+#: Values of the baseline parameters a replay falls back on when ``base`` omits them (the
+#: twin's own assumptions: known servo, synchronous clocks, no encoder offset, no sigmoid term).
+BASELINE_DEFAULTS: Mapping[str, float] = {
+    "identified_friction_scale": 0.0,
+    "clock_offset_s": 0.0,
+    "encoder_offset_rad": 0.0,
 }
 
 
@@ -301,12 +342,19 @@ def replay(
 ) -> list[dict[str, np.ndarray]]:
     """Noise-free model channels for every run (see the module docstring).
 
-    The servo's time constant and acceleration limit are known (the twin's defaults unless
-    given). ``cache`` (optional dict) keeps intermediate stages keyed by the parameters they
-    depend on, so a finite-difference Jacobian recomputes only what a parameter changes.
+    The servo's time constant and acceleration limit come from ``base`` (fitted nuisance
+    parameters) or the keywords, else the twin's defaults. ``cache`` (optional dict) keeps
+    intermediate stages keyed by the parameters they depend on, so a finite-difference
+    Jacobian recomputes only what a parameter changes.
     """
+    base = {**BASELINE_DEFAULTS, **base}
     servo_time_constant_s, servo_accel_limit_rad_s2 = _servo_defaults(
-        servo_time_constant_s, servo_accel_limit_rad_s2
+        base.get("servo_time_constant_s")
+        if servo_time_constant_s is None
+        else servo_time_constant_s,
+        base.get("servo_accel_limit_rad_s2")
+        if servo_accel_limit_rad_s2 is None
+        else servo_accel_limit_rad_s2,
     )
     eff = {e.effect_id: e.params for e in effects}
     out = []
@@ -317,13 +365,20 @@ def replay(
     return out
 
 
+#: Entries a replay cache keeps (least recently used dropped first): 16 stages per 4-run
+#: parameter vector, so a finite-difference Jacobian's columns reuse the base point's stages.
+CACHE_SIZE = 512
+
+
 def _cached(cache, key, fn):
     if cache is None:
         return fn()
     if key in cache:
-        return cache[key]
-    if len(cache) > 64:
-        cache.clear()
+        val = cache.pop(key)
+        cache[key] = val  # most recently used last
+        return val
+    while len(cache) >= CACHE_SIZE:
+        del cache[next(iter(cache))]
     val = fn()
     cache[key] = val
     return val
@@ -354,23 +409,64 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
         for eid in CONTACT_ORDER
         if eid in eff
     )
+    q_contact = base["contact_angle_rad"] + _per_run(base["encoder_offset_rad"], i)
     f_key = (
         "force",
         kin_key,
-        base["contact_angle_rad"],
+        q_contact,
         base["stiffness_a_n"],
         base["stiffness_b_per_m"],
         contact,
     )
-    force = _cached(cache, f_key, lambda: _contact_force(run, q, base, eff))
+    force = _cached(cache, f_key, lambda: _contact_force(run, q, q_contact, base, eff))
 
     rk = run.robot_k
     qd_r = qd[rk]
     q_r = q[rk]
-    torque = np.where(
-        qd_r != 0.0,
-        base["coulomb_friction_nm"] * np.sign(qd_r) + base["viscous_friction_nm_s_per_rad"] * qd_r,
-        0.0,
+    torque_terms = tuple(
+        (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
+        for eid in ("stribeck_friction", "cogging_ripple")
+        if eid in eff
+    )
+    t_key = (
+        "torque",
+        kin_key,
+        base["coulomb_friction_nm"],
+        base["viscous_friction_nm_s_per_rad"],
+        base["identified_friction_scale"],
+        torque_terms,
+    )
+    torque = _cached(cache, t_key, lambda: _joint_torque(qd_r, q_r, base, eff))
+    current = (base["inertia_kg_m2"] * qdd[rk] + torque + run.lever_arm_m * force[rk]) / base[
+        "torque_constant_nm_per_a"
+    ] + base["current_offset_a"]
+    if "current_offset_drift" in eff:
+        current = current + eff["current_offset_drift"]["rate_a_per_s"] * run.t_s
+
+    sensor_terms = tuple(
+        (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
+        for eid in ("stream_latency", "sensor_creep")
+        if eid in eff
+    )
+    s_key = ("sensor", f_key, base["clock_offset_s"], sensor_terms)
+    f_s = _cached(cache, s_key, lambda: _sensor_side(run, force, base["clock_offset_s"], eff))
+    counts = base["sensor_gain_counts_per_n"] * f_s
+    return {
+        "current": current,
+        "position": q_r,
+        "velocity": qd_r,
+        "sensor": counts,
+        "force_n": force[run.sensor_k],
+    }
+
+
+def _joint_torque(qd_r, q_r, base, eff) -> np.ndarray:
+    """Friction (baseline form) plus the joint-torque effects, at the robot samples (N·m)."""
+    torque = friction_torque_nm(
+        qd_r,
+        base["coulomb_friction_nm"],
+        base["viscous_friction_nm_s_per_rad"],
+        base["identified_friction_scale"],
     )
     if "stribeck_friction" in eff:
         p = eff["stribeck_friction"]
@@ -380,13 +476,12 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
         p = eff["cogging_ripple"]
         ph = p["wavenumber_per_rad"] * q_r
         torque = torque + p["cos_nm"] * np.cos(ph) + p["sin_nm"] * np.sin(ph)
-    current = (base["inertia_kg_m2"] * qdd[rk] + torque + run.lever_arm_m * force[rk]) / base[
-        "torque_constant_nm_per_a"
-    ] + base["current_offset_a"]
-    if "current_offset_drift" in eff:
-        current = current + eff["current_offset_drift"]["rate_a_per_s"] * run.t_s
+    return torque
 
-    f_s = force[run.sensor_k]
+
+def _sensor_side(run: RunData, force: np.ndarray, clock_offset_s: float, eff) -> np.ndarray:
+    """The force the sensor reports at its samples (N): clock offset, then the sensor effects."""
+    f_s = _sensor_force(run, force, clock_offset_s)
     if "stream_latency" in eff:
         d = eff["stream_latency"]["delay_s"]
         f_s = np.interp(run.sensor_t_s - d, run.sensor_t_s, f_s, left=0.0)
@@ -401,19 +496,34 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
             alpha = -np.expm1(-dt_s / tau)
             out = out + beta * lfilter([alpha], [1.0, alpha - 1.0], f_s)
         f_s = out
-    counts = base["sensor_gain_counts_per_n"] * f_s
-    return {
-        "current": current,
-        "position": q_r,
-        "velocity": qd_r,
-        "sensor": counts,
-        "force_n": force[run.sensor_k],
-    }
+    return f_s
 
 
-def _contact_force(run: RunData, q: np.ndarray, base: Mapping[str, float], eff) -> np.ndarray:
+def _sensor_force(run: RunData, force: np.ndarray, clock_offset_s: float) -> np.ndarray:
+    """The physics-grid force at the sensor's samples: the sample stamped t was taken at robot
+    time t − clock offset (linear interpolation on the 1 ms grid; exact at grid points)."""
+    if clock_offset_s == 0.0 and run.sensor_k.size and _on_grid(run):
+        return force[run.sensor_k]
+    grid = np.arange(force.size) * PHYSICS_DT_S
+    return np.interp(run.sensor_t_s - clock_offset_s, grid, force)
+
+
+def _on_grid(run: RunData) -> bool:
+    """Whether every sensor timestamp lies on the 1 ms physics grid (twin recordings)."""
+    cached = run.meta.get("_sensor_on_grid")
+    if cached is None:
+        cached = bool(
+            np.max(np.abs(run.sensor_t_s - run.sensor_k * PHYSICS_DT_S), initial=0.0) < 1e-9
+        )
+        run.meta["_sensor_on_grid"] = cached
+    return cached
+
+
+def _contact_force(
+    run: RunData, q: np.ndarray, q_contact: float, base: Mapping[str, float], eff
+) -> np.ndarray:
     a, b = base["stiffness_a_n"], base["stiffness_b_per_m"]
-    x = np.maximum(0.0, run.lever_arm_m * (q - base["contact_angle_rad"]))
+    x = np.maximum(0.0, run.lever_arm_m * (q - q_contact))
     if "joint_compliance" in eff:
         s = run.lever_arm_m**2 * eff["joint_compliance"]["compliance_rad_per_nm"]
         f = _series_spring_force(x, a, b, s)
@@ -436,20 +546,3 @@ def _contact_force(run: RunData, q: np.ndarray, base: Mapping[str, float], eff) 
             out = out + lfilter([g], [1.0, -np.exp(-PHYSICS_DT_S / tau)], df)
         f = out
     return f
-
-
-def plant_from_baseline(base: Mapping[str, float], run: RunData, **noise) -> PlantParams:
-    """A :class:`PlantParams` with the fitted baseline (for simulating with the twin)."""
-    return PlantParams(
-        inertia_kg_m2=base["inertia_kg_m2"],
-        lever_arm_m=run.lever_arm_m,
-        torque_constant_nm_per_a=base["torque_constant_nm_per_a"],
-        coulomb_friction_nm=base["coulomb_friction_nm"],
-        viscous_friction_nm_s_per_rad=base["viscous_friction_nm_s_per_rad"],
-        stop_decel_rad_s2=base["stop_decel_rad_s2"],
-        contact_angle_rad=base["contact_angle_rad"],
-        stiffness_a_n=base["stiffness_a_n"],
-        stiffness_b_per_m=base["stiffness_b_per_m"],
-        sensor_gain_counts_per_n=base["sensor_gain_counts_per_n"],
-        **noise,
-    )

@@ -192,10 +192,10 @@ def render_html(a: MismatchAnalyser, title: str = "Sim-vs-real mismatch") -> str
             [
                 [
                     k,
-                    f"{v:.5g}",
-                    f"{d['baseline_uncertainty'][k]:.2g}",
-                    f"{d['final_baseline_parameters'][k]:.5g}",
-                    d["units"]["baseline_parameters"][k],
+                    _num(v, ".5g"),
+                    _num(d["baseline_uncertainty"].get(k), ".2g"),
+                    _num(d["final_baseline_parameters"].get(k), ".5g"),
+                    d["units"]["baseline_parameters"].get(k, ""),
                 ]
                 for k, v in d["baseline_parameters"].items()
             ],
@@ -223,6 +223,17 @@ def render_html(a: MismatchAnalyser, title: str = "Sim-vs-real mismatch") -> str
         )
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _num(value, spec: str) -> str:
+    """A number in ``spec``; a per-run list as its values; text as it is; None as a dash."""
+    if value is None:
+        return "—"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, list | tuple):
+        return ", ".join(f"{v:{spec}}" for v in value)
+    return f"{value:{spec}}"
 
 
 def write_html(a: MismatchAnalyser, path: str | Path, title: str | None = None) -> Path:

@@ -38,6 +38,9 @@ def simulate_case(
     compensation: Sequence[bool] | None = None,
     predictor: VelocityPredictor | None = None,
     gains: PIDGains | None = None,
+    sensor_clock_offset_s: float = 0.0,
+    sensor_jitter_s: float = 0.0,
+    position_noise_rad: float = 0.0,
 ) -> list[RunBundle]:
     """Run the twin (stop on the measured current; no compensation unless ``compensation``
     says so per run, with ``predictor`` and ``gains``) and export each run.
@@ -45,6 +48,12 @@ def simulate_case(
     ``plant`` holds scalars (one plant for the case); runs start ``APPROACH_DEG`` before the
     contact angle. Effects are applied in the given order (contact effects: joint compliance
     first). The bundles carry no trace of the effects (source/notes say only "twin").
+
+    What a lab's recording adds and does not state: ``sensor_clock_offset_s`` (the sensor's
+    timestamps run this far ahead of the robot clock: the sample taken at robot time t is
+    stamped t + offset), ``sensor_jitter_s`` (1 σ white jitter of those stamps) and
+    ``position_noise_rad`` (1 σ white encoder noise on joint 1's q), drawn from the run's own
+    substream of ``seed``.
     """
     n = len(speeds_deg_s)
     qc = float(np.asarray(plant.contact_angle_rad))
@@ -67,7 +76,12 @@ def simulate_case(
     for i in range(n):
         run = batch.run(i)
         m = run.t_s.size
-        q = np.column_stack([run.q_rad, np.tile(other_q, (m, 1))])
+        g = np.random.default_rng([seed, 7919, i])
+        q1 = run.q_rad + position_noise_rad * g.standard_normal(m)
+        sensor_t = run.sensor_t_s + sensor_clock_offset_s
+        if sensor_jitter_s > 0:
+            sensor_t = sensor_t + sensor_jitter_s * g.standard_normal(sensor_t.size)
+        q = np.column_stack([q1, np.tile(other_q, (m, 1))])
         zeros = np.zeros((m, 5))
         stop = None if np.isnan(run.stop_time_s) else float(run.stop_time_s)
         bundles.append(
@@ -76,7 +90,7 @@ def simulate_case(
                 q=q,
                 qd=np.column_stack([run.qd_rad_s, zeros]),
                 current=np.column_stack([run.current_raw_a, zeros]),
-                sensor_t_s=run.sensor_t_s,
+                sensor_t_s=sensor_t,
                 sensor_raw=run.sensor_raw,
                 speed_deg_s=float(speeds_deg_s[i]),
                 drift_ma_s=float(drifts_ma_s[i]),
