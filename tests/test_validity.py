@@ -339,3 +339,17 @@ def test_campaign_results_exclude_invalid_runs_and_say_how_many(uploaded) -> Non
     assert flat.count("INVALID") >= len(REASONS)
     for reason in REASONS:
         assert reason in flat
+
+
+def test_the_measuring_device_statement_follows_its_record() -> None:
+    from app.reports.data import DeviceInfo
+    from app.reports.pdf import _assessed_statement, _pas_5672_statement
+
+    plain = DeviceInfo(role="sensor", device_id=1, name="surrogate", backend="sim")
+    assert "NOT an ISO/PAS 5672" in _pas_5672_statement(plain)[0]
+    assert "pressure not assessed" in _assessed_statement(plain)[0]
+    pfmd = dataclasses.replace(
+        plain, details=(("Config: iso_pas_5672", "True"), ("Config: measures_pressure", "true"))
+    )
+    assert _pas_5672_statement(pfmd).startswith("the device record states an ISO/PAS 5672")
+    assert _assessed_statement(pfmd) == "force and pressure"

@@ -650,7 +650,11 @@ def _id_ranges(ids: Sequence[int]) -> str:
 
 
 def _detail_true(dev: DeviceInfo, key: str) -> bool:
-    return any(k == key and str(v).strip().lower() in ("true", "yes", "1") for k, v in dev.details)
+    """Whether the device's config (``details`` rows ``"Config: <key>"``) sets ``key`` true."""
+    names = (key, f"Config: {key}")
+    return any(
+        k in names and str(v).strip().lower() in ("true", "yes", "1") for k, v in dev.details
+    )
 
 
 def _pas_5672_statement(dev: DeviceInfo) -> Any:
