@@ -134,6 +134,7 @@ class MismatchAnalyser:
             )
         )
         self.baseline_fit_ = base
+        self.baseline_seconds_ = time.perf_counter() - t_start
         gain = base.params_["sensor_gain_counts_per_n"]
         self.phases_ = [run_phases(r, self.noise_["sensor"], gain) for r in runs]
         self.location_before_ = self._locate(base)

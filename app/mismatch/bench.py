@@ -300,8 +300,10 @@ def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all:
     return bundles, label
 
 
-def _analyse_one(args: tuple[str, str]) -> dict:
-    case_dir, result_path = args
+def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
+    """DriftGuard's analysis of one case and, when ``sindy_path`` is given, PySINDy's on the
+    same baseline calibration (its time = the shared baseline's time + its own)."""
+    case_dir, result_path, sindy_path = args
     from .analyse import analyse_case
 
     t0 = time.perf_counter()
@@ -309,19 +311,39 @@ def _analyse_one(args: tuple[str, str]) -> dict:
     d = a.to_dict()
     d["wall_seconds"] = time.perf_counter() - t0
     Path(result_path).write_text(json.dumps(d, default=float))
-    return d
+    s = None
+    if sindy_path is not None:
+        from .sindy_compare import sindy_from_analyser
+
+        s = sindy_from_analyser(a)
+        Path(sindy_path).write_text(json.dumps(s, default=float))
+    return d, s
 
 
-def run_blind(out: Path, names: Sequence[str], workers: int = 2) -> dict[str, dict]:
-    """Analyse every case (reads only ``out/cases``), writing ``out/results``."""
+def run_blind(
+    out: Path, names: Sequence[str], workers: int = 2, *, sindy: bool = False
+) -> tuple[dict[str, dict], dict[str, dict]]:
+    """Analyse every case (reads only ``out/cases``), writing ``out/results`` (and
+    ``out/results_sindy`` with ``sindy``): (DriftGuard results, PySINDy results)."""
     (out / "results").mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out / "cases" / n), str(out / "results" / f"{n}.json")) for n in names]
+    if sindy:
+        (out / "results_sindy").mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (
+            str(out / "cases" / n),
+            str(out / "results" / f"{n}.json"),
+            str(out / "results_sindy" / f"{n}.json") if sindy else None,
+        )
+        for n in names
+    ]
     if workers <= 1:
-        results = [_analyse_one(j) for j in jobs]
+        pairs = [_analyse_one(j) for j in jobs]
     else:
         with ProcessPoolExecutor(workers) as pool:
-            results = list(pool.map(_analyse_one, jobs))
-    return dict(zip(names, results, strict=True))
+            pairs = list(pool.map(_analyse_one, jobs))
+    results = {n: d for n, (d, _) in zip(names, pairs, strict=True)}
+    sindy_results = {n: s for n, (_, s) in zip(names, pairs, strict=True) if s is not None}
+    return results, sindy_results
 
 
 def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
@@ -425,27 +447,52 @@ def plot_confusion(scores: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def run_benchmark(n_cases: int, seed: int, out: str | Path, *, workers: int = 2) -> dict:
-    """Generate, analyse blind, score; writes ``scores.json`` and ``confusion.png``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    labels = generate(n_cases, seed, out)
-    t_gen = time.perf_counter() - t0
-    results = run_blind(out, [lab["case"] for lab in labels], workers=workers)
-    scores = score(labels, results)
-    scores["by_simulator"] = {
+def _by_simulator(labels: Sequence[dict], results: dict[str, dict]) -> dict[str, dict]:
+    return {
         sim: score(subset, results)
         for sim in SIMULATORS
         if (subset := [lab for lab in labels if lab.get("simulator", "twin") == sim])
     }
+
+
+def run_benchmark(
+    n_cases: int,
+    seed: int,
+    out: str | Path,
+    *,
+    workers: int = 2,
+    simulators: Sequence[str] = SIMULATORS,
+    sindy: bool = False,
+) -> dict:
+    """Generate, analyse blind, score; writes ``scores.json`` and ``confusion.png``.
+
+    ``scores.json`` holds the scores over all cases, ``by_simulator`` (each simulator's half)
+    and, with ``sindy``, ``pysindy``: the same scores for PySINDy on the same cases (with its
+    own ``by_simulator``).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    labels = generate(n_cases, seed, out, simulators=simulators)
+    t_gen = time.perf_counter() - t0
+    results, sindy_results = run_blind(
+        out, [lab["case"] for lab in labels], workers=workers, sindy=sindy
+    )
+    scores = score(labels, results)
+    scores["by_simulator"] = _by_simulator(labels, results)
+    if sindy:
+        scores["pysindy"] = score(labels, sindy_results)
+        scores["pysindy"]["by_simulator"] = _by_simulator(labels, sindy_results)
+    sims = ",".join(simulators)
     scores.update(
         {
             "seed": seed,
             "workers": workers,
             "generation_seconds": t_gen,
             "total_seconds": time.perf_counter() - t0,
-            "command": f"driftguard bench mismatch --cases {n_cases} --seed {seed} --out {out}",
+            "simulators": list(simulators),
+            "command": f"driftguard bench mismatch --cases {n_cases} --seed {seed} --out {out} "
+            f"--simulators {sims}" + ("" if sindy else " --no-sindy"),
         }
     )
     (out / "scores.json").write_text(json.dumps(scores, indent=1))

@@ -27,19 +27,31 @@ def mismatch_command(
     html_out: Annotated[
         Path | None, typer.Option("--html", help="Write the HTML report here.")
     ] = None,
+    preset: Annotated[
+        str,
+        typer.Option(
+            "--preset",
+            help="Baseline friction form: auto (the better fit), paper-fit or ur10-identified.",
+        ),
+    ] = "auto",
 ) -> None:
     """Sim-vs-real mismatch: calibrate the twin, locate the residual, name the missing physics."""
     from .analyse import analyse_case
+    from .fit import PRESETS
     from .report import write_html
 
-    a = analyse_case(case)
+    if preset != "auto" and preset not in PRESETS:
+        raise typer.BadParameter(
+            f"{preset!r}: choose auto, {', '.join(PRESETS)}", param_hint="--preset"
+        )
+    a = analyse_case(case, preset=preset)
     d = a.to_dict()
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(d, indent=1, default=float))
     if html_out is not None:
         write_html(a, html_out, title=f"Sim-vs-real mismatch: {case.name}")
-    typer.echo(f"verdict: {d['verdict']}")
+    typer.echo(f"verdict: {d['verdict']} (baseline preset {d['preset']})")
     for e in d["effects"]:
         ps = ", ".join(f"{k}={v:.4g}" for k, v in e["parameters"].items())
         typer.echo(f"  {e['id']}: {ps} (ΔBIC {e['delta_bic']:.0f})")
@@ -63,11 +75,29 @@ def bench_mismatch_command(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the generator.")] = 0,
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out/bench_mismatch"),
     workers: Annotated[int, typer.Option("--workers", help="Parallel analyses.")] = 2,
+    simulators: Annotated[
+        str,
+        typer.Option(
+            "--simulators",
+            help="Comma-separated: twin (the project's twin), ivp (the independent "
+            "continuous-time simulator); cases alternate between them.",
+        ),
+    ] = "twin,ivp",
+    sindy: Annotated[
+        bool, typer.Option("--sindy/--no-sindy", help="Also score PySINDy on the same cases.")
+    ] = True,
 ) -> None:
     """Concealed-effect benchmark: generate cases, analyse blind, write DIR/scores.json."""
-    from .bench import run_benchmark
+    from .bench import SIMULATORS, run_benchmark
 
-    s = run_benchmark(cases, seed, out, workers=workers)
+    sims = tuple(x.strip() for x in simulators.split(",") if x.strip())
+    bad = [x for x in sims if x not in SIMULATORS]
+    if bad or not sims:
+        raise typer.BadParameter(
+            f"{','.join(bad) or 'nothing'}: choose from {', '.join(SIMULATORS)}",
+            param_hint="--simulators",
+        )
+    s = run_benchmark(cases, seed, out, workers=workers, simulators=sims, sindy=sindy)
     for k in (
         "single_accuracy",
         "pair_both_found",
@@ -77,6 +107,17 @@ def bench_mismatch_command(
         "seconds_per_case",
     ):
         typer.echo(f"{k}: {s[k]}")
+    for sim, sub in s.get("by_simulator", {}).items():
+        typer.echo(
+            f"{sim}: single {sub['single_accuracy']}, pairs {sub['pair_both_found']}, "
+            f"null FDR {sub['null_false_discovery']}"
+        )
+    if "pysindy" in s:
+        p = s["pysindy"]
+        typer.echo(
+            f"pysindy: single {p['single_accuracy']}, pairs {p['pair_both_found']}, "
+            f"null FDR {p['null_false_discovery']}, {p['seconds_per_case']} s/case"
+        )
 
 
 #: A stand-alone app (for testing the commands before they are mounted).

@@ -1,0 +1,139 @@
+"""Mismatch analysis fits what a recording does not state: servo, clock offset, encoder offsets,
+friction form (preset); a replay with them equals the twin; unstated-servo cases say none."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.core.params import PlantParams
+from app.core.units import deg_to_rad
+from app.mismatch.analyse import MismatchAnalyser
+from app.mismatch.fit import PRESETS, TwinFit, baseline_specs, data_noise
+from app.mismatch.replay import NUISANCE_PARAMETERS, replay, run_data_from_bundle
+from app.mismatch.simulate import simulate_case
+
+SPEEDS, DRIFTS = [2.0, 4.0, 6.0, 4.0], [0.0, 0.0, 30.0, 60.0]
+#: a servo and a clock unlike the twin's own assumptions (τ_v 0.05 s, 1 rad/s², no offset)
+SERVO = {"servo_time_constant_s": 0.09, "servo_accel_limit_rad_s2": 0.7}
+CLOCK_OFFSET_S = 0.003
+PLANT = PlantParams(
+    inertia_kg_m2=7.0,
+    coulomb_friction_nm=14.0,
+    viscous_friction_nm_s_per_rad=35.0,
+    torque_constant_nm_per_a=23.0,
+    contact_angle_rad=float(deg_to_rad(20.0)),
+    stiffness_a_n=10.0,
+    stiffness_b_per_m=205.0,
+    stop_decel_rad_s2=2.2,
+    sensor_gain_counts_per_n=1850.0,
+    current_noise_a=0.02,
+    **SERVO,
+)
+BASE = {
+    "inertia_kg_m2": 7.0,
+    "coulomb_friction_nm": 14.0,
+    "viscous_friction_nm_s_per_rad": 35.0,
+    "torque_constant_nm_per_a": 23.0,
+    "contact_angle_rad": float(deg_to_rad(20.0)),
+    "stiffness_a_n": 10.0,
+    "stiffness_b_per_m": 205.0,
+    "sensor_gain_counts_per_n": 1850.0,
+    "stop_decel_rad_s2": 2.2,
+    "current_offset_a": 0.0,
+    **SERVO,
+}
+
+
+def _runs(plant=PLANT, seed=11, clock=CLOCK_OFFSET_S, position_noise_rad=2e-6):
+    bundles = simulate_case(
+        plant,
+        SPEEDS,
+        DRIFTS,
+        seed=seed,
+        sensor_clock_offset_s=clock,
+        position_noise_rad=position_noise_rad,
+    )
+    return [run_data_from_bundle(b) for b in bundles]
+
+
+def test_replay_with_the_nuisance_values_reproduces_the_twin():
+    plant = PlantParams(**{**PLANT.__dict__, "current_noise_a": 0.0, "sensor_noise_counts": 0.0})
+    runs = _runs(plant=plant, clock=0.004, position_noise_rad=0.0)
+    pred = replay(runs, {**BASE, "clock_offset_s": 0.004})
+    for run, p in zip(runs, pred, strict=True):
+        assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
+        assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
+        assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0
+    # the twin's own servo assumptions do not: that is what the fit must not assume
+    wrong = replay(runs, {k: v for k, v in BASE.items() if not k.startswith("servo_")})
+    assert np.max(np.abs(runs[1].q_rad - wrong[1]["position"])) > 1e-3
+
+
+@pytest.fixture(scope="module")
+def unstated():
+    runs = _runs()
+    return runs, MismatchAnalyser().fit(runs)
+
+
+def test_unstated_servo_and_clock_are_fitted_and_the_case_says_none(unstated):
+    _, a = unstated
+    d = a.to_dict()
+    assert d["verdict"] == "none", d["effects"]
+    bp = d["baseline_parameters"]
+    assert bp["preset"] == "paper-fit"
+    assert bp["servo_time_constant_s"] == pytest.approx(0.09, rel=0.15)
+    assert bp["servo_accel_limit_rad_s2"] == pytest.approx(0.7, rel=0.15)
+    assert bp["clock_offset_s"] == pytest.approx(CLOCK_OFFSET_S, abs=1e-3)
+    assert len(bp["encoder_offset_rad"]) == 4
+    assert np.max(np.abs(bp["encoder_offset_rad"])) < 2e-4
+    for name in (*NUISANCE_PARAMETERS, "current_scale"):
+        assert name in d["identifiability"]
+    assert d["identifiability"]["servo_time_constant_s"]["pinned"]
+    assert not d["identifiability"]["current_scale"]["pinned"]
+    for ch in ("current", "sensor"):
+        assert d["rms_after_over_noise"][ch] < 1.1
+
+
+def test_the_twins_servo_assumption_alone_leaves_a_residual(unstated):
+    """Fixing the servo at the twin's values (what earlier rounds did) misfits this case."""
+    runs, a = unstated
+    free = a.baseline_fit_
+    fixed = TwinFit(max_nfev=150).fit(
+        runs,
+        a.noise_,
+        init=free.params_,
+        base_specs=[
+            s
+            for s in baseline_specs(runs, a.noise_, "paper-fit")[0]
+            if not s.name.startswith("servo_")
+        ],
+    )
+    assert fixed.chi2_ > 1.5 * free.chi2_
+
+
+def test_identified_friction_case_picks_the_ur10_preset():
+    plant = PlantParams.preset(
+        "ur10-identified",
+        contact_angle_rad=float(deg_to_rad(20.0)),
+        stop_decel_rad_s2=2.2,
+        current_noise_a=0.02,
+        viscous_friction_nm_s_per_rad=2.0,
+        **SERVO,
+    )
+    runs = _runs(plant=plant, seed=12)
+    a = MismatchAnalyser().fit(runs)
+    d = a.to_dict()
+    assert d["preset"] == "ur10-identified"
+    assert d["verdict"] == "none", d["effects"]
+    assert d["baseline_parameters"]["identified_friction_scale"] == pytest.approx(1.0, rel=0.2)
+    assert set(d["preset_bic_plain_fit"]) == set(PRESETS)
+
+
+def test_a_servo_stated_in_run_json_is_known_not_fitted():
+    runs = _runs()
+    for r in runs:
+        r.meta["servo"] = {"servo_time_constant_s": 0.09, "servo_accel_limit_rad_s2": 0.7}
+    f = TwinFit(max_nfev=5).fit(runs, data_noise(runs))
+    assert f.fixed_["servo_time_constant_s"] == 0.09
+    assert "servo_time_constant_s" not in f.names_
