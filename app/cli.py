@@ -31,7 +31,7 @@ def replicate(
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    from .replication import paper_table, write_outputs
+    from .replication import compensator_table, paper_table, write_outputs
     from .replication import replicate as run_replication
 
     console = Console()
@@ -77,6 +77,15 @@ def replicate(
     for row in paper_table(rep):
         p.add_row(*row)
     console.print(p)
+    g = rep.gains
+    ct = Table(
+        title=f"Compensators at 4 °/s, 0–90 mA/s (nn-pid gains: kp {g.kp:g}, ki {g.ki:g} 1/s)"
+    )
+    for col in ("compensator", "runs", "force on (N)", "spread", "F_on(0)/F_off(0)"):
+        ct.add_column(col)
+    for row in compensator_table(rep):
+        ct.add_row(*row)
+    console.print(ct)
     a = rep.allowable
     console.print(
         f"allowable drift: I_ss = {a['slope_a_per_n']:.4f}·F + {a['intercept_a']:.3f} "

@@ -1,8 +1,13 @@
-"""Replication of the paper on the twin: calibration campaign → net with CV → gain tuning →
-evaluation campaign → Fig. 10 table, allowable drift and breach search.
+"""Replication of the paper on the twin: calibration campaign → net with CV → PID gains →
+evaluation campaign → Fig. 10 table, allowable drift and breach search; then the compensator
+comparison (the paper's NN + PID against the ``drift-observer`` variant).
 
-Gain tuning uses its own noise seed (``seed + 1``), never the evaluation's, so the evaluation is
-not fitted to itself.
+PID gains of the paper's compensator: :func:`compensator_gains`, the one rule the CLI and the web
+service's training stage both call: a kp × ki grid on the net, run on its own noise seed
+(``seed + 1``), never the evaluation's (``seed + 2``). A fixed gain set tuned once over design
+nets (:func:`tune_gains_over_nets`, :data:`DESIGN_FIXED_GAINS`) was tried and holds no better
+(README, "Compensator"); neither meets a 10 % spread on every seed, the ``drift-observer``
+variant does.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from .campaigns import (
     run_campaign,
     run_duration_s,
 )
-from .core.control import PIDGains
+from .core.control import DriftObserver, PIDGains
 from .core.params import PlantParams
 from .core.twin import Conditions, simulate
 from .nn.artefact import data_sha256, save_model
@@ -44,6 +49,20 @@ GAIN_GRID_KP = (0.0, 0.02, 0.05, 0.1, 0.2, 0.3)
 GAIN_GRID_KI = (0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0)
 #: Repetitions per (gain set, drift rate) on the tuning seed.
 TUNING_REPETITIONS = 3
+
+#: Seeds of the nets and noise used to design the fixed gains (:data:`DESIGN_FIXED_GAINS`) and the
+#: drift observer's settings (the design set). The seeds the README reports (0–9) are not among
+#: them.
+GAIN_DESIGN_SEEDS = tuple(range(10, 20))
+#: One fixed gain set for every net (kp dimensionless, ki 1/s), from
+#: :func:`tune_gains_over_nets` on the design seeds with the default grid: it meets both targets
+#: (spread ≤ 10 %, no-drift force within 10 %) on the most design nets. Reported for comparison
+#: (``benchmarks/compensator_seeds.py``); the replication uses :func:`compensator_gains`.
+DESIGN_FIXED_GAINS = PIDGains(kp=0.2, ki=0.3)
+#: Repetitions per drift rate and compensator in the compensator comparison.
+COMPARISON_REPETITIONS = 10
+#: Name of the paper's compensator (net + PID on v_pred − v_meas) in tables and JSON.
+PAPER_COMPENSATOR = "nn-pid"
 
 Progress = Callable[[str], None]
 
@@ -74,6 +93,158 @@ def train_velocity_net(
         "cv": cv.to_dict(),
     }
     return net, cv, meta
+
+
+def fit_drift_observer(calib: CampaignResult, *, margin_s: float = 0.2) -> DriftObserver:
+    """The ``drift-observer`` variant's free-motion current model from drift-free runs.
+
+    Least squares ``I_meas = c0 + c1·v_meas`` over each run's free motion: from the observer's
+    window start (1 s, after the start ramp) to ``margin_s`` before the sensor's first contact.
+    """
+    obs_after = DriftObserver(0.0, 0.0).observe_after_s
+    vs, cs = [], []
+    for rec, m in zip(calib.recordings, calib.metrics, strict=True):
+        end = m.contact_time_s if np.isfinite(m.contact_time_s) else m.stop_time_s
+        if not np.isfinite(end):
+            continue
+        w = (rec.t_s >= obs_after) & (rec.t_s <= end - margin_s)
+        vs.append(rec.qd_rad_s[w])
+        cs.append(rec.current_meas_a[w])
+    v, c = np.concatenate(vs), np.concatenate(cs)
+    if v.size < 2 or np.ptp(v) <= 0:
+        raise ValueError("free-motion fit needs runs at two or more speeds")
+    c1, c0 = np.polyfit(v, c, 1)
+    return DriftObserver(free_current_a=float(c0), free_current_a_s_per_rad=float(c1))
+
+
+def compensator_gains(
+    mlp: NumpyMLP,
+    plant: PlantParams | None = None,
+    *,
+    seed: int,
+    kp_grid=GAIN_GRID_KP,
+    ki_grid=GAIN_GRID_KI,
+) -> tuple[PIDGains, list[dict]]:
+    """The gain rule of the paper's compensator, shared by ``replicate`` and the web service.
+
+    :func:`tune_gains` on the net with the noise seed ``seed + 1`` (``seed``: the campaign's,
+    whose evaluation runs on ``seed + 2``), so the evaluation noise is never seen. Same net and
+    seed → same gains.
+    """
+    return tune_gains(mlp, plant or PlantParams(), seed=seed + 1, kp_grid=kp_grid, ki_grid=ki_grid)
+
+
+def tune_gains_over_nets(
+    nets: list[tuple[NumpyMLP, int]],
+    plant: PlantParams,
+    *,
+    kp_grid=GAIN_GRID_KP,
+    ki_grid=GAIN_GRID_KI,
+    repetitions: int = TUNING_REPETITIONS,
+    target: float = 0.10,
+) -> tuple[PIDGains, list[dict]]:
+    """Design-time tuning of one gain set over several (net, noise seed) pairs.
+
+    For each gain set and pair: mean force per drift rate (0–90 mA/s, compensation on) and the
+    mean no-drift force without compensation on the same noise; per pair the score
+    max(spread, |F_on(0)/F_off(0) − 1|). Among gain sets whose runs all reach contact and stop,
+    the one with the most pairs scoring ≤ ``target`` wins, ties broken by the median score.
+    (The minimax choice, lowest worst score, picks kp 0.02, ki 0.1 on the design set: almost no
+    compensation, a 20–30 % spread on every net.) This fixed :data:`DESIGN_FIXED_GAINS` on
+    :data:`GAIN_DESIGN_SEEDS`.
+    """
+    drifts = np.asarray(EVALUATION_DRIFTS_MA_S)
+    combos = [(kp, ki) for kp in kp_grid for ki in ki_grid]
+    per_combo = len(drifts) * repetitions
+    duration = run_duration_s(EVALUATION_SPEED_DEG_S, plant)
+    scores = np.zeros((len(combos), len(nets)))
+    spreads = np.zeros_like(scores)
+    ratios = np.zeros_like(scores)
+    ok = np.ones(len(combos), bool)
+    for n, (mlp, noise_seed) in enumerate(nets):
+        off_cond = Conditions.paper_units(
+            np.full(repetitions, EVALUATION_SPEED_DEG_S), 0.0, duration_s=duration
+        )
+        off = simulate(plant, off_cond, seed=noise_seed, record=False).final_force_true_n.mean()
+        cond = Conditions.paper_units(
+            np.full(len(combos) * per_combo, EVALUATION_SPEED_DEG_S),
+            np.tile(np.repeat(drifts, repetitions), len(combos)),
+            compensation=True,
+            duration_s=duration,
+        )
+        gains = PIDGains(
+            kp=np.repeat([c[0] for c in combos], per_combo),
+            ki=np.repeat([c[1] for c in combos], per_combo),
+        )
+        res = simulate(plant, cond, seed=noise_seed, predictor=mlp, gains=gains, record=False)
+        force = res.final_force_true_n.reshape(len(combos), len(drifts), repetitions)
+        stopped = np.isfinite(res.stop_time_s).reshape(len(combos), -1).all(axis=1)
+        ok &= stopped & (force > 10.0).reshape(len(combos), -1).all(axis=1)
+        f = force.mean(axis=2)
+        spreads[:, n] = np.ptp(f, axis=1) / f.mean(axis=1)
+        ratios[:, n] = f[:, 0] / off
+        scores[:, n] = np.maximum(spreads[:, n], np.abs(ratios[:, n] - 1.0))
+    table = [
+        {
+            "kp": p,
+            "ki": i,
+            "feasible": bool(ok[j]),
+            "worst_score": float(scores[j].max()),
+            "median_score": float(np.median(scores[j])),
+            "n_meeting": int(np.sum(scores[j] <= target)),
+            "spread": [float(v) for v in spreads[j]],
+            "no_drift_ratio": [float(v) for v in ratios[j]],
+        }
+        for j, (p, i) in enumerate(combos)
+    ]
+    feasible = [t for t in table if t["feasible"]]
+    if not feasible:
+        return PIDGains(), table
+    best = min(feasible, key=lambda t: (-t["n_meeting"], t["median_score"], t["kp"], t["ki"]))
+    return PIDGains(kp=best["kp"], ki=best["ki"]), table
+
+
+def flatness(conditions: list[dict]) -> dict:
+    """Spread of the compensated force over the drift rates and its no-drift ratio.
+
+    ``spread`` = (max − min)/mean of the per-drift mean force with compensation on;
+    ``no_drift_ratio`` = F(0 mA/s, on) / F(0 mA/s, off).
+    """
+    c = {(x["drift_ma_s"], x["compensation"]): x for x in conditions}
+    on = [c[(d, True)]["force_mean_n"] for d in EVALUATION_DRIFTS_MA_S]
+    off = [c[(d, False)]["force_mean_n"] for d in EVALUATION_DRIFTS_MA_S]
+    return {
+        "drift_ma_s": [float(d) for d in EVALUATION_DRIFTS_MA_S],
+        "force_on_n": [float(v) for v in on],
+        "force_off_n": [float(v) for v in off],
+        "spread": float(np.ptp(on) / np.mean(on)),
+        "no_drift_ratio": float(on[0] / off[0]),
+    }
+
+
+def compare_compensators(
+    plant: PlantParams,
+    mlp: NumpyMLP,
+    gains: PIDGains,
+    observer: DriftObserver,
+    *,
+    seed: int,
+    repetitions: int = COMPARISON_REPETITIONS,
+) -> dict:
+    """Both compensators on the same noise (``seed``): 4 °/s × 0–90 mA/s × ``repetitions``.
+
+    The uncompensated runs are shared (same noise streams); each compensator's compensated runs
+    use the same streams too, so the rows differ only by the compensator.
+    """
+    specs = evaluation_campaign(repetitions)
+    paper = run_campaign(specs, plant, seed=seed, predictor=mlp, gains=gains)
+    variant = run_campaign(specs, plant, seed=seed, observer=observer)
+    return {
+        "seed": seed,
+        "repetitions": repetitions,
+        PAPER_COMPENSATOR: flatness(summarise_conditions(paper)),
+        DriftObserver.NAME: flatness(summarise_conditions(variant)),
+    }
 
 
 def tune_gains(
@@ -146,6 +317,10 @@ class Replication:
     model_meta: dict
     seed: int
     extra: dict = field(default_factory=dict)
+    observer: DriftObserver | None = None
+    variant_evaluation: CampaignResult | None = None
+    variant_conditions: list[dict] = field(default_factory=list)
+    comparison: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         return {
@@ -162,8 +337,15 @@ class Replication:
                 "v_max_rad_s": self.gains.v_max_rad_s,
                 "engage_after_s": self.gains.engage_after_s,
             },
+            "gain_rule": {
+                "rule": "per-net kp x ki grid on the tuning noise seed (seed + 1)",
+                "tuning_seed": self.seed + 1,
+                "evaluation_seed": self.seed + 2,
+                "objective": "min spread of the force over 0-90 mA/s among feasible gain sets",
+            },
             "gain_tuning": self.gain_table,
             "conditions": self.conditions,
+            "compensators": self._compensators(),
             "allowable_drift": self.allowable,
             "breach_search": self.breach,
             "runs": {
@@ -172,6 +354,26 @@ class Replication:
             },
             **self.extra,
         }
+
+    def _compensators(self) -> dict:
+        """Both compensators on the evaluation noise (3 repetitions) and the comparison."""
+        out: dict[str, Any] = {
+            PAPER_COMPENSATOR: {
+                "structure": "v_cmd = v_set + Kp*e + Ki*int(e), e = net(t, q, I_filt) - v_meas",
+                "evaluation": flatness(self.conditions),
+            }
+        }
+        if self.observer is not None:
+            out[DriftObserver.NAME] = {
+                "structure": "I_corr = I_meas + d_hat*t, d_hat from the residual "
+                "I_meas - (c0 + c1*v_meas) in free motion",
+                "parameters": self.observer.to_dict(),
+                "evaluation": flatness(self.variant_conditions),
+                "conditions": [c for c in self.variant_conditions if c["compensation"]],
+            }
+        if self.comparison:
+            out["comparison"] = self.comparison
+        return out
 
 
 def summarise_conditions(ev: CampaignResult, region_id: str = DEFAULT_REGION) -> list[dict]:
@@ -262,14 +464,33 @@ def replicate(
     net, cv, meta = train_velocity_net(calib, seed=seed)
     mlp = net.to_numpy()
     say("tuning PID gains on a separate seed")
-    gains, table = tune_gains(mlp, plant, seed=seed + 1)
+    gains, table = compensator_gains(mlp, plant, seed=seed)
     say("evaluation campaign")
     ev = run_campaign(evaluation_campaign(), plant, seed=seed + 2, predictor=mlp, gains=gains)
+    observer = fit_drift_observer(calib)
+    variant_ev = run_campaign(evaluation_campaign(), plant, seed=seed + 2, observer=observer)
     say("analyses")
     conditions = summarise_conditions(ev)
     allow = allowable_drift(ev)
     breach = breach_search(plant, seed=seed + 3)
-    return Replication(calib, ev, net, cv, gains, table, conditions, allow, breach, meta, seed)
+    comparison = compare_compensators(plant, mlp, gains, observer, seed=seed + 4)
+    return Replication(
+        calib,
+        ev,
+        net,
+        cv,
+        gains,
+        table,
+        conditions,
+        allow,
+        breach,
+        meta,
+        seed,
+        observer=observer,
+        variant_evaluation=variant_ev,
+        variant_conditions=summarise_conditions(variant_ev),
+        comparison=comparison,
+    )
 
 
 def write_outputs(rep: Replication, out_dir: Path) -> dict[str, Path]:
@@ -356,4 +577,28 @@ def paper_table(rep: Replication) -> list[tuple[str, str, str, str]]:
     ]
 
 
-__all__ = ["paper_table", "replicate", "write_outputs"]
+def compensator_table(rep: Replication) -> list[tuple[str, str, str, str, str]]:
+    """(compensator, noise, force on 0/30/60/90 mA/s, spread, no-drift ratio) rows."""
+    comps = rep.to_json()["compensators"]
+    rows = []
+    for name in (PAPER_COMPENSATOR, DriftObserver.NAME):
+        if name not in comps:
+            continue
+        runs = [("evaluation, 3 reps", comps[name]["evaluation"])]
+        if rep.comparison:
+            reps = rep.comparison["repetitions"]
+            runs.append((f"comparison, {reps} reps", rep.comparison[name]))
+        for label, f in runs:
+            rows.append(
+                (
+                    name,
+                    label,
+                    " / ".join(f"{v:.1f}" for v in f["force_on_n"]),
+                    f"{100 * f['spread']:.1f} %",
+                    f"{f['no_drift_ratio']:.3f}",
+                )
+            )
+    return rows
+
+
+__all__ = ["compensator_table", "paper_table", "replicate", "write_outputs"]

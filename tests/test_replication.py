@@ -121,3 +121,26 @@ def test_outputs_written_and_model_artefact_loads(rep, tmp_path):
     x = np.array([[3.0, 0.2, 0.8]])
     assert mlp.predict(x) == pytest.approx(rep.net.predict(x))
     assert len(paper_table(rep)) == 10
+
+
+def test_both_compensators_are_reported_and_the_variant_holds(rep):
+    data = rep.to_json()
+    comps = data["compensators"]
+    assert {"nn-pid", "drift-observer", "comparison"} <= set(comps)
+    assert data["gain_rule"]["tuning_seed"] == 1 and data["gain_rule"]["evaluation_seed"] == 2
+    assert comps["nn-pid"]["evaluation"]["spread"] == pytest.approx(
+        flatness_of(rep.conditions), abs=1e-12
+    )
+    variant = comps["comparison"]["drift-observer"]
+    assert comps["comparison"]["repetitions"] == 10
+    assert variant["spread"] <= 0.10
+    assert variant["no_drift_ratio"] == pytest.approx(1.0, abs=0.10)
+    assert len(comps["drift-observer"]["conditions"]) == 4
+    assert {"free_current_a", "free_current_a_s_per_rad"} <= set(
+        comps["drift-observer"]["parameters"]
+    )
+
+
+def flatness_of(conditions):
+    on = [c["force_mean_n"] for c in conditions if c["compensation"]]
+    return (max(on) - min(on)) / np.mean(on)

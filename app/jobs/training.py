@@ -5,8 +5,9 @@ memory, so real recordings train the same way: inputs (t s from run start, q rad
 current A) → measured velocity rad/s, as in :func:`app.replication.training_data`.
 
 The campaign's training stage fits the final network, stores it in ``velocity_models`` (the
-safetensors bytes), tunes the PID gains on a separate noise seed (``seed + 1``, as the
-replication does), records model and gains on the campaign and advances it. The K-fold
+safetensors bytes), sets the PID gains by :func:`campaign_gains` (the replication's rule,
+:func:`app.replication.compensator_gains`: the grid on the noise seed ``seed + 1``), records
+model and gains on the campaign and advances it. The K-fold
 cross-validation (paper Fig. 8) only scores the model, so it runs as its own task afterwards
 and fills ``cv_mse_deg2`` / ``cv_r2`` and ``metadata["cv"]``; the evaluation does not wait for it.
 """
@@ -21,13 +22,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from app.core.control import PIDGains
 from app.core.params import PlantParams
 from app.jobs import campaigns as campaign_jobs
 from app.jobs.recordings import load_recording
 from app.nn.artefact import data_sha256, load_model, save_model
 from app.nn.cv import cross_validate
 from app.nn.velocity_net import NumpyMLP, VelocityNet
-from app.replication import tune_gains
+from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, compensator_gains
 from app.storage import repository as repo
 from app.storage.records import Run
 
@@ -108,6 +110,17 @@ def fit_and_store(
     return model.id, net.to_numpy()
 
 
+def campaign_gains(
+    request: dict[str, Any], mlp: NumpyMLP, *, seed: int
+) -> tuple[PIDGains, list[dict]]:
+    """PID gains for a campaign request by the rule ``driftguard replicate`` uses
+    (:func:`app.replication.compensator_gains`: the grid on the noise seed ``seed + 1``); a
+    request may name its own grid."""
+    kp_grid = tuple(float(v) for v in request.get("gain_grid_kp") or ()) or GAIN_GRID_KP
+    ki_grid = tuple(float(v) for v in request.get("gain_grid_ki") or ()) or GAIN_GRID_KI
+    return compensator_gains(mlp, PlantParams(), seed=seed, kp_grid=kp_grid, ki_grid=ki_grid)
+
+
 def train_campaign_model(system: JobSystem, campaign_id: int) -> None:
     """The training stage of a paper-replication campaign (see the module docstring)."""
     with system.session_factory() as s:
@@ -129,10 +142,7 @@ def train_campaign_model(system: JobSystem, campaign_id: int) -> None:
                 options=options,
                 seed=seed,
             )
-        kp_grid = tuple(req.get("gain_grid_kp") or ()) or None
-        ki_grid = tuple(req.get("gain_grid_ki") or ()) or None
-        grid = {k: v for k, v in (("kp_grid", kp_grid), ("ki_grid", ki_grid)) if v}
-        gains, table = tune_gains(mlp, PlantParams(), seed=seed + 1, **grid)
+        gains, table = campaign_gains(req, mlp, seed=seed)
         updates = {
             "gains": {"kp": float(gains.kp), "ki": float(gains.ki), "kd": float(gains.kd)},
             "gain_tuning": table,
