@@ -213,6 +213,9 @@ class MismatchAnalyser:
                         ok = False
                         if polished is not None:
                             break
+                if ok and _below_resolution(sc["id"], sc["fit"]):
+                    ok = False  # a timing effect shorter than the streams resolve
+                    sc["below_resolution"] = True
                 if ok and first_gain is not None:
                     # a later effect must account for a still-significant residual
                     sc["cell_reduction"] = self._cell_reduction(current, sc["fit"], significant)
@@ -487,6 +490,19 @@ class MismatchAnalyser:
                 }
             out.append(d)
         return out
+
+
+#: Smallest timing effect the analysis names (parameter, s): below half a robot cycle (stop
+#: latency) or one sensor sample (stream latency) a delay cannot be told from the recording's
+#: own time discretisation and the fitted clock offset.
+MIN_RESOLVED_DELAY_S: Mapping[str, float] = {"stop_latency": 0.005, "stream_latency": 0.004}
+
+
+def _below_resolution(cid: str, fit: TwinFit) -> bool:
+    if cid not in MIN_RESOLVED_DELAY_S:
+        return False
+    delay = np.mean(np.asarray(fit.params_[f"{cid}.delay_s"], float))
+    return bool(delay < MIN_RESOLVED_DELAY_S[cid])
 
 
 def _rms(residuals) -> dict[str, float]:

@@ -306,18 +306,48 @@ def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
     case_dir, result_path, sindy_path = args
     from .analyse import analyse_case
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     a = analyse_case(case_dir)
     d = a.to_dict()
     d["wall_seconds"] = time.perf_counter() - t0
+    d["cpu_seconds"] = time.process_time() - c0
     Path(result_path).write_text(json.dumps(d, default=float))
     s = None
     if sindy_path is not None:
-        from .sindy_compare import sindy_from_analyser
-
-        s = sindy_from_analyser(a)
+        try:
+            s = sindy_on_baseline(a)
+        except Exception as exc:  # scored as a miss, with the reason kept
+            s = {"method": "pysindy", "verdict": "error", "effects": [], "error": repr(exc)}
+            s.update(rms_after_over_noise=d["rms_before"], seconds=a.baseline_seconds_)
         Path(sindy_path).write_text(json.dumps(s, default=float))
     return d, s
+
+
+def sindy_on_baseline(a) -> dict:
+    """PySINDy (:mod:`app.mismatch.sindy_compare`) on the baseline calibration of analyser
+    ``a``, behind the same gate (no significant cell, or every channel within the noise →
+    ``none``). Its seconds = the shared baseline's plus its own."""
+    from .analyse import _rms
+    from .replay import CHANNELS
+    from .sindy_compare import sindy_explain
+
+    c0 = time.perf_counter()
+    fit = a.baseline_fit_
+    rms_b = _rms(fit.residuals_)
+    out = {"method": "pysindy", "rms_before": rms_b, "noise_floor": dict(a.noise_)}
+    if a.within_noise_ or not a.location_before_.significant_cells(a.cell_threshold):
+        out.update(verdict="none", effects=[], rms_after=rms_b)
+    else:
+        got = sindy_explain(
+            a.runs_, fit.residuals_, fit.prediction_, dict(fit.base_), dict(a.noise_)
+        )
+        got.pop("fits", None)
+        out.update(got)
+    out["rms_after_over_noise"] = {ch: out["rms_after"][ch] / a.noise_[ch] for ch in CHANNELS}
+    own = time.perf_counter() - c0
+    out["seconds"] = a.baseline_seconds_ + own
+    out["sindy_own_seconds"] = own
+    return out
 
 
 def run_blind(
@@ -379,6 +409,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             r = res["rms_after_over_noise"]
             ratios.append(max(r["current"], r["sensor"]))
     secs = [r.get("wall_seconds", r["seconds"]) for r in results.values()]
+    cpu = [r["cpu_seconds"] for r in results.values() if "cpu_seconds" in r]
 
     def frac(x):
         return float(np.mean(x)) if x else None
@@ -393,6 +424,8 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
         "rms_after_within_1_3_fraction": frac([x <= 1.3 for x in ratios]),
         "seconds_per_case": float(np.mean(secs)) if secs else None,
         "seconds_per_case_max": float(np.max(secs)) if secs else None,
+        "cpu_seconds_per_case": float(np.mean(cpu)) if cpu else None,
+        "cpu_seconds_per_case_median": float(np.median(cpu)) if cpu else None,
         "n_single": len(single_ok),
         "n_pair": len(pair_ok),
         "n_null": len(null_fd),

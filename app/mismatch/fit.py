@@ -13,7 +13,8 @@ gain, k_t, J and the friction together leaves every channel unchanged).
 What a recording does not state is fitted as **nuisance parameters** with physical bounds
 (:data:`~app.mismatch.replay.NUISANCE_PARAMETERS`): the velocity servo's lag and acceleration
 limit (unless run.json states them), the clock offset of the sensor stream, a per-run encoder
-zero offset (with a Gaussian prior at 0: their mean trades off against the contact angle). The
+zero offset (with a Gaussian prior at 0: their mean trades off against the contact angle), a
+per-run start angle (the first recorded sample is noisy, and discretisations differ). The
 current reading's scale is not a separate parameter: it enters only as k_t / scale, so the
 fitted k_t is the effective one (:func:`identifiability` says so).
 
@@ -72,9 +73,15 @@ PRESETS: tuple[str, ...] = ("paper-fit", "ur10-identified")
 #: (rad) and the SD of its prior at 0 (≈ 0.6 mm of arc at the elbow).
 SERVO_LAG_BOUNDS_S = (0.005, 0.4)
 SERVO_ACCEL_BOUNDS_RAD_S2 = (0.2, 20.0)
+#: Upper bound of the servo's second lag on the command (s; 0 = the twin's first-order servo).
+SERVO_PREFILTER_MAX_S = 0.3
 CLOCK_OFFSET_BOUND_S = 0.012
 ENCODER_OFFSET_BOUND_RAD = 0.005
 ENCODER_OFFSET_PRIOR_SD_RAD = 1e-3
+#: Bound of the per-run start angle relative to the first recorded sample (rad): the first
+#: sample's encoder noise and a simulator's or controller's own time discretisation (a
+#: continuous-time servo runs ≈ v·dt/2 behind a semi-implicit Euler one) shift q by ≪ 1e-3.
+START_ANGLE_BOUND_RAD = 1e-3
 
 
 #: Fitter-side parameters of each candidate (bounds wider than the physical ranges).
@@ -197,6 +204,12 @@ def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[Pa
         else:
             unit = "s" if name.endswith("_s") else "rad/s²"
             out.append(ParamSpec(name, unit, *bounds, float(np.clip(start, *bounds)), log=True))
+    if "servo_time_constant_s" in fixed:
+        fixed["servo_prefilter_s"] = float(
+            np.median([st.get("servo_prefilter_s", 0.0) for st in stated])
+        )
+    else:
+        out.append(ParamSpec("servo_prefilter_s", "s", 0.0, SERVO_PREFILTER_MAX_S, 0.0))
     out.append(ParamSpec("clock_offset_s", "s", -CLOCK_OFFSET_BOUND_S, CLOCK_OFFSET_BOUND_S, 0.0))
     if len(runs) > 1:
         out.append(
@@ -212,6 +225,16 @@ def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[Pa
         )
     else:
         fixed["encoder_offset_rad"] = 0.0
+    out.append(
+        ParamSpec(
+            "start_angle_offset_rad",
+            "rad",
+            -START_ANGLE_BOUND_RAD,
+            START_ANGLE_BOUND_RAD,
+            0.0,
+            per_run=True,
+        )
+    )
     return out
 
 
@@ -612,7 +635,7 @@ def identifiability(fit: TwinFit) -> dict[str, dict]:
     out: dict[str, dict] = {}
     for name in NUISANCE_PARAMETERS:
         if name in fit.fixed_:
-            stated = name.startswith("servo_")
+            stated = name.startswith("servo_") and name != "servo_prefilter_s"
             out[name] = {
                 "value": fit.fixed_[name],
                 "sd": 0.0,

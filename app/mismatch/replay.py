@@ -141,8 +141,8 @@ def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -
 
 
 def _stated_servo(extra: Mapping) -> dict[str, float]:
-    """Servo values a run.json states (optional object ``"servo"`` with
-    ``time_constant_s`` and/or ``accel_limit_rad_s2``), keyed as the baseline parameters."""
+    """Servo values a run.json states (optional object ``"servo"`` with ``time_constant_s``,
+    ``accel_limit_rad_s2`` and/or ``prefilter_s``), keyed as the baseline parameters."""
     servo = extra.get("servo") if isinstance(extra, Mapping) else None
     if not isinstance(servo, Mapping):
         return {}
@@ -150,9 +150,10 @@ def _stated_servo(extra: Mapping) -> dict[str, float]:
     for key, name in (
         ("time_constant_s", "servo_time_constant_s"),
         ("accel_limit_rad_s2", "servo_accel_limit_rad_s2"),
+        ("prefilter_s", "servo_prefilter_s"),
     ):
         v = servo.get(key)
-        if isinstance(v, int | float) and np.isfinite(v) and v > 0:
+        if isinstance(v, int | float) and np.isfinite(v) and (v > 0 or key == "prefilter_s"):
             out[name] = float(v)
     return out
 
@@ -194,6 +195,37 @@ def _servo(qd0: float, target: float, n: int, tau: float, accel: float, dt: floa
     return np.where(k <= n1, lin, geo)
 
 
+def _servo_track(v1: np.ndarray, qd0: float, tau: float, accel: float, dt: float) -> np.ndarray:
+    """q̇ at steps 0..n of the servo q̇[k+1] = q̇[k] + dt·clip((v1[k] − q̇[k])/τ, ±a) for a
+    target sequence ``v1`` (n values): linear stretches by ``lfilter``, the stretches where the
+    acceleration limit binds step by step."""
+    n = v1.size
+    qd = np.empty(n + 1)
+    qd[0] = qd0
+    c = dt / tau
+    k = 0
+    while k < n:
+        # linear (unclipped) solution from step k, valid until the limit would bind
+        zi = np.array([(1.0 - c) * qd[k]])
+        lin = lfilter([c], [1.0, -(1.0 - c)], v1[k:], zi=zi)[0]
+        prev = np.concatenate(([qd[k]], lin[:-1]))
+        bad = np.flatnonzero(np.abs(v1[k:] - prev) > tau * accel * (1.0 + 1e-12))
+        if bad.size == 0:
+            qd[k + 1 :] = lin
+            break
+        j = int(bad[0])
+        qd[k + 1 : k + j + 1] = lin[:j]
+        k += j
+        # step through while it binds
+        while k < n:
+            g = (v1[k] - qd[k]) / tau
+            if abs(g) <= accel:
+                break
+            qd[k + 1] = qd[k] + dt * (accel if g > 0 else -accel)
+            k += 1
+    return qd
+
+
 def kinematics(
     run: RunData,
     *,
@@ -201,23 +233,25 @@ def kinematics(
     stop_delay_s: float = 0.0,
     servo_time_constant_s: float | None = None,
     servo_accel_limit_rad_s2: float | None = None,
+    servo_prefilter_s: float = 0.0,
     q0_rad: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, q̇, q̈ used by the current) at every physics step of ``run``.
 
     q̈ at step k is the value the twin uses there, i.e. the one computed at step k − 1.
+    ``servo_prefilter_s`` (τ₁ ≥ 0): a first lag on the command before the twin's servo (a
+    second-order servo; 0 is the twin's).
     """
     servo_time_constant_s, servo_accel_limit_rad_s2 = _servo_defaults(
         servo_time_constant_s, servo_accel_limit_rad_s2
     )
+    servo = (servo_time_constant_s, servo_accel_limit_rad_s2, servo_prefilter_s)
     frac = stop_delay_s / PHYSICS_DT_S
     lo = int(np.floor(frac + 1e-9))
     w = frac - lo
-    qd = _qd_profile(run, lo, stop_decel_rad_s2, servo_time_constant_s, servo_accel_limit_rad_s2)
+    qd = _qd_profile(run, lo, stop_decel_rad_s2, *servo)
     if w > 1e-9 and run.stop_time_s is not None:
-        qd_hi = _qd_profile(
-            run, lo + 1, stop_decel_rad_s2, servo_time_constant_s, servo_accel_limit_rad_s2
-        )
+        qd_hi = _qd_profile(run, lo + 1, stop_decel_rad_s2, *servo)
         qd = (1.0 - w) * qd + w * qd_hi
     dt = PHYSICS_DT_S
     q0 = float(run.q_rad[0]) if q0_rad is None else q0_rad
@@ -236,8 +270,13 @@ def _servo_defaults(tau: float | None, accel: float | None) -> tuple[float, floa
     )
 
 
-def _commanded(run: RunData, n: int, tau: float, accel: float, dt: float) -> np.ndarray:
-    """q̇ at steps 0..n of the servo following the recorded commands (or the set speed)."""
+def _commanded(
+    run: RunData, n: int, tau: float, accel: float, dt: float, tau1: float = 0.0
+) -> np.ndarray:
+    """q̇ at steps 0..n of the servo following the recorded commands (or the set speed);
+    with a command prefilter ``tau1`` > 0 (s) the command first passes a first lag."""
+    if tau1 > 0.0:
+        return _commanded_prefiltered(run, n, tau, accel, dt, tau1)
     if run.cmd_rad_s is None or run.cmd_k is None:
         return _servo(0.0, run.speed_rad_s, n, tau, accel, dt)
     starts = np.asarray(run.cmd_k, int)
@@ -260,14 +299,36 @@ def _commanded(run: RunData, n: int, tau: float, accel: float, dt: float) -> np.
     return np.concatenate(pieces)
 
 
-def _qd_profile(run: RunData, delay_steps: int, a_stop: float, tau: float, accel: float):
+def _command_steps(run: RunData, n: int) -> np.ndarray:
+    """The speed command at each physics step 0..n−1 (rad/s)."""
+    c = np.full(n, run.speed_rad_s)
+    if run.cmd_rad_s is not None and run.cmd_k is not None:
+        for k0, v in zip(np.asarray(run.cmd_k, int), np.asarray(run.cmd_rad_s, float), strict=True):
+            if k0 < n:
+                c[k0:] = v
+    return c
+
+
+def _commanded_prefiltered(
+    run: RunData, n: int, tau: float, accel: float, dt: float, tau1: float
+) -> np.ndarray:
+    """:func:`_commanded` with the command through a first lag τ₁ (exact discretisation:
+    v1[k] = c[k] + (v1[k−1] − c[k])·e^(−dt/τ₁), v1[−1] = 0) before the servo."""
+    beta = float(np.exp(-dt / tau1))
+    v1 = lfilter([1.0 - beta], [1.0, -beta], _command_steps(run, n))
+    return _servo_track(v1, 0.0, tau, accel, dt)
+
+
+def _qd_profile(
+    run: RunData, delay_steps: int, a_stop: float, tau: float, accel: float, tau1: float = 0.0
+):
     n = run.n_steps
     dt = PHYSICS_DT_S
     if run.stop_time_s is None or run.stop_time_s / dt >= n:
-        return _commanded(run, n, tau, accel, dt)
+        return _commanded(run, n, tau, accel, dt, tau1)
     ks = int(np.rint(run.stop_time_s / dt))
     kb = min(ks + delay_steps, n)
-    p1 = _commanded(run, kb, tau, accel, dt)  # the last command holds until braking starts
+    p1 = _commanded(run, kb, tau, accel, dt, tau1)  # the last command holds until braking
     qd_b = p1[-1]
     j = np.arange(n - kb + 1, dtype=float)
     p3 = (
@@ -299,24 +360,33 @@ BASELINE_PARAMETERS: Mapping[str, tuple[str, str]] = {
     "current_offset_a": ("A", "constant offset of the current reading"),
     "servo_time_constant_s": ("s", "velocity servo lag τ_v (nuisance)"),
     "servo_accel_limit_rad_s2": ("rad/s²", "velocity servo acceleration limit (nuisance)"),
+    "servo_prefilter_s": ("s", "velocity servo's second lag τ₁ on the command (nuisance)"),
     "clock_offset_s": ("s", "sensor clock behind the robot clock (nuisance)"),
     "encoder_offset_rad": ("rad", "per-run encoder zero offset (nuisance, one per run)"),
+    "start_angle_offset_rad": (
+        "rad",
+        "per-run start angle minus the first recorded sample (nuisance, one per run)",
+    ),
 }
 
 #: The nuisance parameters among :data:`BASELINE_PARAMETERS`.
 NUISANCE_PARAMETERS: tuple[str, ...] = (
     "servo_time_constant_s",
     "servo_accel_limit_rad_s2",
+    "servo_prefilter_s",
     "clock_offset_s",
     "encoder_offset_rad",
+    "start_angle_offset_rad",
 )
 
 #: Values of the baseline parameters a replay falls back on when ``base`` omits them (the
 #: twin's own assumptions: known servo, synchronous clocks, no encoder offset, no sigmoid term).
 BASELINE_DEFAULTS: Mapping[str, float] = {
     "identified_friction_scale": 0.0,
+    "servo_prefilter_s": 0.0,
     "clock_offset_s": 0.0,
     "encoder_offset_rad": 0.0,
+    "start_angle_offset_rad": 0.0,
 }
 
 
@@ -392,7 +462,9 @@ def _per_run(value, i: int) -> float:
 def _replay_run(i, run, base, eff, tau_v, accel, cache):
     a_stop = base["stop_decel_rad_s2"]
     delay = _per_run(eff["stop_latency"]["delay_s"], i) if "stop_latency" in eff else 0.0
-    kin_key = ("kin", i, a_stop, delay, tau_v, accel)
+    tau1 = float(base["servo_prefilter_s"])
+    q0 = float(run.q_rad[0]) + _per_run(base["start_angle_offset_rad"], i)
+    kin_key = ("kin", i, a_stop, delay, tau_v, accel, tau1, q0)
     q, qd, qdd = _cached(
         cache,
         kin_key,
@@ -402,6 +474,8 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
             stop_delay_s=delay,
             servo_time_constant_s=tau_v,
             servo_accel_limit_rad_s2=accel,
+            servo_prefilter_s=tau1,
+            q0_rad=q0,
         ),
     )
     contact = tuple(
