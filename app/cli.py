@@ -25,6 +25,10 @@ def _root() -> None:
 def replicate(
     out: Annotated[Path, typer.Option("--out", help="Output folder for JSON, model and plots.")],
     seed: Annotated[int, typer.Option("--seed", help="Seed of every noise stream.")] = 0,
+    preset: Annotated[
+        str,
+        typer.Option("--preset", help="Baseline preset of the twin: paper-fit or ur10-identified."),
+    ] = "paper-fit",
 ) -> None:
     """Replicate the paper on the twin: calibration, net + CV, evaluation, analyses."""
     from rich.console import Console
@@ -47,7 +51,13 @@ def replicate(
         def step(msg: str) -> None:
             bar.update(task, description=msg, advance=1)
 
-        rep = run_replication(seed=seed, progress=step)
+        from .core.params import BASELINE_PRESETS
+
+        if preset not in BASELINE_PRESETS:
+            raise typer.BadParameter(
+                f"{preset!r}: choose {', '.join(BASELINE_PRESETS)}", param_hint="--preset"
+            )
+        rep = run_replication(seed=seed, progress=step, preset=preset)
         step("writing outputs")
         paths = write_outputs(rep, out)
 
@@ -86,6 +96,21 @@ def replicate(
     for row in compensator_table(rep):
         ct.add_row(*row)
     console.print(ct)
+    bp = rep.extra["baseline_presets"]
+    pt = Table(title=f"Baseline presets on the paper's numbers (this run: {preset})")
+    for col in ("preset", "k_t (N·m/A)", "I_f at 1/4/7 °/s (A)", "F at 1.21 A", "I for 47 N"):
+        pt.add_column(col)
+    for name in BASELINE_PRESETS:
+        d = bp[name]
+        fr = "/".join(f"{v:.2f}" for v in d["friction_current_a_at_deg_s"].values())
+        pt.add_row(
+            name,
+            f"{d['torque_constant_nm_per_a']:.2f}",
+            fr,
+            f"{d['force_at_paper_hold_current_n']:.1f} N",
+            f"{d['current_for_paper_force_a']:.2f} A",
+        )
+    console.print(pt)
     a = rep.allowable
     console.print(
         f"allowable drift: I_ss = {a['slope_a_per_n']:.4f}·F + {a['intercept_a']:.3f} "

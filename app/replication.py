@@ -453,10 +453,19 @@ def breach_search(plant: PlantParams, region_id: str = DEFAULT_REGION, *, seed: 
 
 
 def replicate(
-    *, seed: int = 0, plant: PlantParams | None = None, progress: Progress | None = None
+    *,
+    seed: int = 0,
+    plant: PlantParams | None = None,
+    progress: Progress | None = None,
+    preset: str = "paper-fit",
 ) -> Replication:
-    """Run the whole replication on the twin."""
-    plant = plant or PlantParams()
+    """Run the whole replication on the twin (the baseline ``preset``'s plant unless ``plant``
+    is given). ``replication.json`` names the preset and gives both presets side by side on
+    the paper's numbers (``baseline_presets``, see :mod:`app.analysis.baseline_presets`)."""
+    from .analysis.baseline_presets import preset_comparison
+
+    preset_used = preset if plant is None else "custom"
+    plant = plant or PlantParams.preset(preset)
     say = progress or (lambda _msg: None)
     say("calibration campaign")
     calib = run_campaign(calibration_campaign(), plant, seed=seed)
@@ -490,6 +499,10 @@ def replicate(
         variant_evaluation=variant_ev,
         variant_conditions=summarise_conditions(variant_ev),
         comparison=comparison,
+        extra={
+            "preset": preset_used,
+            "baseline_presets": preset_comparison(seed=seed),
+        },
     )
 
 

@@ -144,3 +144,11 @@ def test_both_compensators_are_reported_and_the_variant_holds(rep):
 def flatness_of(conditions):
     on = [c["force_mean_n"] for c in conditions if c["compensation"]]
     return (max(on) - min(on)) / np.mean(on)
+
+
+def test_replication_names_its_preset_and_states_the_presets_conflict(rep):
+    data = rep.to_json()
+    assert data["preset"] == "paper-fit"
+    bp = data["baseline_presets"]
+    assert bp["paper-fit"]["force_at_paper_hold_current_n"] == pytest.approx(47.0, rel=0.01)
+    assert bp["ur10-identified"]["current_for_paper_force_a"] > bp["paper"]["stop_threshold_a"]
