@@ -408,8 +408,9 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
         if res["verdict"] == "explained":
             r = res["rms_after_over_noise"]
             ratios.append(max(r["current"], r["sensor"]))
-    secs = [r.get("wall_seconds", r["seconds"]) for r in results.values()]
-    cpu = [r["cpu_seconds"] for r in results.values() if "cpu_seconds" in r]
+    mine = [results[lab["case"]] for lab in labels]
+    secs = [r.get("wall_seconds", r["seconds"]) for r in mine]
+    cpu = [r["cpu_seconds"] for r in mine if "cpu_seconds" in r]
 
     def frac(x):
         return float(np.mean(x)) if x else None

@@ -75,6 +75,7 @@ SERVO_LAG_BOUNDS_S = (0.005, 0.4)
 SERVO_ACCEL_BOUNDS_RAD_S2 = (0.2, 20.0)
 #: Upper bound of the servo's second lag on the command (s; 0 = the twin's first-order servo).
 SERVO_PREFILTER_MAX_S = 0.3
+SERVO_PREFILTER_START_S = 0.01
 CLOCK_OFFSET_BOUND_S = 0.012
 ENCODER_OFFSET_BOUND_RAD = 0.005
 ENCODER_OFFSET_PRIOR_SD_RAD = 1e-3
@@ -209,7 +210,10 @@ def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[Pa
             np.median([st.get("servo_prefilter_s", 0.0) for st in stated])
         )
     else:
-        out.append(ParamSpec("servo_prefilter_s", "s", 0.0, SERVO_PREFILTER_MAX_S, 0.0))
+        # started inside its bounds: from exactly 0 (a bound) the optimiser leaves it there
+        out.append(
+            ParamSpec("servo_prefilter_s", "s", 0.0, SERVO_PREFILTER_MAX_S, SERVO_PREFILTER_START_S)
+        )
     out.append(ParamSpec("clock_offset_s", "s", -CLOCK_OFFSET_BOUND_S, CLOCK_OFFSET_BOUND_S, 0.0))
     if len(runs) > 1:
         out.append(
