@@ -1,11 +1,13 @@
 """Benchmark (run by hand): the concealed-effect mismatch benchmark.
 
     .venv/bin/python benchmarks/bench_mismatch.py [--cases 200] [--seed 0] [--out DIR]
+        [--simulators twin,ivp] [--no-sindy]
 
 Same as ``driftguard bench mismatch --cases N --seed S --out DIR``; copies ``scores.json`` and
 ``confusion.png`` to ``benchmarks/results/mismatch_scores.json`` / ``mismatch_confusion.png``.
-Targets (issue #5): single ≥ 90 %, null FDR ≤ 10 %, pairs ≥ 70 %, median magnitude error
-≤ 25 %, RMS after ≤ 1.3 × noise in ≥ 90 % of explained cases, ≤ 30 s per case.
+Targets (issue #9, on a fresh seed, both simulators): single ≥ 95 %, pairs ≥ 80 %, null FDR
+≤ 5 %, RMS after ≤ 1.3 × noise in ≥ 95 % of explained cases, ≤ 10 s per case; ``scores.json``
+gives each simulator's half (``by_simulator``) and the PySINDy row (``pysindy``).
 """
 
 from __future__ import annotations
@@ -28,8 +30,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("out/bench_mismatch"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--simulators", default="twin,ivp")
+    ap.add_argument("--no-sindy", action="store_true")
     args = ap.parse_args()
-    scores = run_benchmark(args.cases, args.seed, args.out, workers=args.workers)
+    scores = run_benchmark(
+        args.cases,
+        args.seed,
+        args.out,
+        workers=args.workers,
+        simulators=tuple(args.simulators.split(",")),
+        sindy=not args.no_sindy,
+    )
     scores["machine"] = {
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
