@@ -45,12 +45,11 @@ def test_benchmark_writes_scores_labels_and_confusion(bench):
 
 def test_benchmark_subset_scores(bench):
     _, s = bench
-    print({k: s[k] for k in ("single_accuracy", "pair_both_found", "median_param_rel_error")})
     assert s["n_null"] == 1 and s["n_single"] == 1 and s["n_pair"] == 1
     assert set(s["by_simulator"]) == {"twin"}
     assert s["null_false_discovery"] == 0.0
     assert s["single_accuracy"] == 1.0
-    # the subset's one pair case is a smoke test of the scorer, not a score: the benchmark's
-    # pair rate is in README / benchmarks/results
-    assert s["pair_both_found"] in (0.0, 0.5, 1.0)
+    # the confusion matrix counts the null and single-effect cases once each (the pair rate of
+    # one pair case is no score: the benchmark's is in README / benchmarks/results)
+    assert sum(map(sum, s["confusion"]["counts"])) == 2
     assert s["median_param_rel_error"] <= 0.25
