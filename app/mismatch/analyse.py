@@ -2,9 +2,11 @@
 
 :class:`MismatchAnalyser` (estimator contract) runs, on the runs of one case:
 
-1. **Calibrate**: :class:`~app.mismatch.fit.TwinFit` of the baseline twin (plain least squares
-   from data-driven starts, then the robust loss; noise levels first from the data, then from
-   the baseline residuals, and a refit with those).
+1. **Calibrate**: :class:`~app.mismatch.fit.TwinFit` of the baseline twin with its nuisance
+   parameters (plain least squares from data-driven starts under each baseline preset when
+   ``preset="auto"``, the lower BIC kept, then the robust loss; noise levels first from the
+   data, then from the baseline residuals, and a refit with those). A case whose every channel
+   is within ``null_rms_ratio`` × its noise is ``none`` without trying candidates.
 2. **Locate**: :func:`~app.mismatch.locate.locate` on the baseline residuals. Without a cell
    above ``cell_threshold`` the verdict is ``none`` (no candidate is tried).
 3. **Explain**: greedy forward selection, up to ``max_effects``. Each round refits the current

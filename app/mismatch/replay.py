@@ -262,7 +262,8 @@ def kinematics(
 
 
 def _servo_defaults(tau: float | None, accel: float | None) -> tuple[float, float]:
-    """The velocity servo is known, not fitted: the twin's (PlantParams) values by default."""
+    """Servo lag and acceleration limit where neither ``base`` nor the caller gives them: the
+    twin's (PlantParams) values. The analysis fits them (nuisance parameters, fit.py)."""
     d = PlantParams()
     return (
         float(d.servo_time_constant_s) if tau is None else tau,
