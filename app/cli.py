@@ -111,9 +111,29 @@ def replicate(
             f"{d['current_for_paper_force_a']:.2f} A",
         )
     console.print(pt)
+    for mode, h in rep.headline.items():
+        if h.get("d_star_ma_s") is None:
+            console.print(f"allowable drift D* ({mode}): not computed: {h.get('reason')}")
+            continue
+        cum = h.get("cumulative_a")
+        console.print(
+            f"allowable drift D* (compensation {mode}): "
+            f"{'>= ' if h.get('at_search_cap') else ''}{h['d_star_ma_s']:.0f} mA/s"
+            + ("" if cum is None else f" = {cum:.2f} A over {h['run_duration_s']:.1f} s")
+            + f" (P(F > {h['limit_n']:.0f} N) <= {100 * h['probability']:g} % at "
+            f"{100 * h['confidence']:g} % confidence, {h['n_monte_carlo']} twin runs"
+            + (", extrapolated beyond the tested drifts" if h.get("extrapolated") else "")
+            + (
+                f"; lowered by {len(h['contradictions'])} failing run(s)"
+                if h.get("contradictions")
+                else ""
+            )
+            + ")"
+        )
     a = rep.allowable
     console.print(
-        f"allowable drift: I_ss = {a['slope_a_per_n']:.4f}·F + {a['intercept_a']:.3f} "
+        f"{a.get('label', 'paper method')} (secondary): "
+        f"I_ss = {a['slope_a_per_n']:.4f}·F + {a['intercept_a']:.3f} "
         f"(R² {a['r2']:.3f}); I at limit {a['current_at_limit_a']:.2f} A; cumulative drift "
         f"{a['cumulative_drift_a']:.2f} A "
         f"(conservative {a['conservative_cumulative_drift_a']:.2f} A)"

@@ -23,8 +23,10 @@ import numpy as np
 from . import __version__
 from .analysis.allowable_drift import breach_search as _breach_search
 from .analysis.allowable_drift import compute_allowable_drift, paper_style
+from .analysis.drift_probability import Compensator
 from .analysis.iso15066 import DEFAULT_REGION, get_region
 from .analysis.verdict import verdict
+from .assessment import headline, score_campaign
 from .campaigns import (
     EVALUATION_DRIFTS_MA_S,
     EVALUATION_SPEED_DEG_S,
@@ -321,6 +323,15 @@ class Replication:
     variant_evaluation: CampaignResult | None = None
     variant_conditions: list[dict] = field(default_factory=list)
     comparison: dict = field(default_factory=dict)
+    #: score_campaign output per phase ("calibration", "evaluation", "variant")
+    scored: dict = field(default_factory=dict)
+    #: D* per compensation mode (:func:`app.assessment.headline`)
+    headline: dict = field(default_factory=dict)
+
+    def _rows(self, phase: str, res: CampaignResult) -> list[dict]:
+        from .assessment import run_rows
+
+        return run_rows(res, self.scored[phase]) if phase in self.scored else res.rows()
 
     def to_json(self) -> dict:
         return {
@@ -346,14 +357,22 @@ class Replication:
             "gain_tuning": self.gain_table,
             "conditions": self.conditions,
             "compensators": self._compensators(),
-            "allowable_drift": self.allowable,
+            "allowable_drift": {**self.allowable, "headline": self.headline},
             "breach_search": self.breach,
             "runs": {
-                "calibration": self.calibration.rows(),
-                "evaluation": self.evaluation.rows(),
+                "calibration": self._rows("calibration", self.calibration),
+                "evaluation": self._rows("evaluation", self.evaluation),
             },
+            "campaign_verdict": self._campaign_verdict(),
             **self.extra,
         }
+
+    def _campaign_verdict(self) -> dict | None:
+        from .assessment import campaign_summary
+
+        if "evaluation" not in self.scored:
+            return None
+        return campaign_summary(self.evaluation, self.scored["evaluation"])
 
     def _compensators(self) -> dict:
         """Both compensators on the evaluation noise (3 repetitions) and the comparison."""
@@ -483,6 +502,23 @@ def replicate(
     allow = allowable_drift(ev)
     breach = breach_search(plant, seed=seed + 3)
     comparison = compare_compensators(plant, mlp, gains, observer, seed=seed + 4)
+    say("verdicts with uncertainty; allowable drift D* (Monte Carlo)")
+    scored = {
+        "calibration": score_campaign(calib, plant),
+        "evaluation": score_campaign(ev, plant),
+        "variant": score_campaign(variant_ev, plant),
+    }
+    headline = _headline(
+        ev, scored["evaluation"], plant, {"on": Compensator(predictor=mlp, gains=gains)}, seed
+    )
+    headline |= _headline(
+        variant_ev,
+        scored["variant"],
+        plant,
+        {DriftObserver.NAME: Compensator(observer=observer)},
+        seed,
+        include_off=False,
+    )
     return Replication(
         calib,
         ev,
@@ -499,10 +535,18 @@ def replicate(
         variant_evaluation=variant_ev,
         variant_conditions=summarise_conditions(variant_ev),
         comparison=comparison,
+        scored=scored,
+        headline=headline,
         extra={
             "preset": preset_used,
             "baseline_presets": preset_comparison(seed=seed),
         },
+    )
+
+
+def _headline(ev, scored, plant, compensators, seed, include_off=True) -> dict:
+    return headline(
+        ev, scored, plant, compensators=compensators, seed=seed + 5, include_off=include_off
     )
 
 
@@ -579,6 +623,7 @@ def paper_table(rep: Replication) -> list[tuple[str, str, str, str]]:
             f"{on[-1]:.1f} vs {off[-1]:.1f}",
             chk(on[-1] < off[-1]),
         ),
+        *_variant_rows(rep, chk),
         ("CV R2", "0.97", f"{rep.cv.r2:.4f}", chk(rep.cv.r2 >= 0.97)),
         ("CV MSE ((deg/s)^2)", "0.0027", f"{rep.cv.mse_deg2:.4f}", chk(rep.cv.mse_deg2 <= 0.03)),
         (
@@ -586,6 +631,31 @@ def paper_table(rep: Replication) -> list[tuple[str, str, str, str]]:
             "-0.0296",
             f"{a['slope_a_per_n']:.4f}",
             chk(a["slope_a_per_n"] < 0 and abs(a["slope_a_per_n"] / -0.0296 - 1) <= 0.5),
+        ),
+    ]
+
+
+def _variant_rows(rep: Replication, chk) -> list[tuple[str, str, str, str]]:
+    """Issue #10 item 4 on the ``drift-observer`` variant, measured on the comparison noise
+    (``seed + 4``, :data:`COMPARISON_REPETITIONS` repetitions): with 3 repetitions the mean of
+    a condition has a standard error of ≈ 1.5 N (≈ 3 %, the stop latches on 10 ms cycles, so
+    forces come in ≈ 3.7 N steps), too coarse for a 10 % flatness check."""
+    if not rep.comparison or DriftObserver.NAME not in rep.comparison:
+        return []
+    f = rep.comparison[DriftObserver.NAME]
+    reps = rep.comparison["repetitions"]
+    return [
+        (
+            f"force across drift, {DriftObserver.NAME} ({reps} reps)",
+            "<= 10 %",
+            f"spread {100 * f['spread']:.1f} %",
+            chk(f["spread"] <= 0.10),
+        ),
+        (
+            f"no-drift force, {DriftObserver.NAME} on / off",
+            "within 10 %",
+            f"{f['no_drift_ratio']:.3f}",
+            chk(abs(f["no_drift_ratio"] - 1.0) <= 0.10),
         ),
     ]
 

@@ -39,6 +39,7 @@ class Settings(BaseSettings):
     - ``queue_url`` (``DRIFTGUARD_QUEUE_URL``): ``None`` → a SqliteHuey file
       ``<data_dir>/queue.sqlite3`` (see :attr:`queue_sqlite_path`); or ``redis://host:6379/0``.
     - ``host``/``port``: where the web server binds.
+    - ``headline_mc_runs`` (``DRIFTGUARD_HEADLINE_MC_RUNS``): Monte-Carlo runs of D*.
     """
 
     model_config = SettingsConfigDict(env_prefix="DRIFTGUARD_", extra="forbid")
@@ -48,6 +49,11 @@ class Settings(BaseSettings):
     queue_url: str | None = None
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
+    #: Monte-Carlo twin runs per evaluated drift rate for a done campaign's headline D*
+    #: (``DRIFTGUARD_HEADLINE_MC_RUNS``); 0 = not computed automatically (queue it by hand:
+    #: ``POST /api/v1/campaigns/{id}/allowable-drift``). Below 300 a 1 % bound at 95 %
+    #: confidence is out of reach even without an exceedance.
+    headline_mc_runs: int = Field(default=2000, ge=0, le=100_000)
 
     @field_validator("data_dir")
     @classmethod

@@ -24,6 +24,10 @@ import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.settings import get_settings
+
+# The headline D* Monte Carlo (seconds per campaign) is off by default in tests; the tests of it
+# turn it on with ``headline_mc_runs`` (tests/test_headline_drift.py).
+os.environ.setdefault("DRIFTGUARD_HEADLINE_MC_RUNS", "0")
 from app.storage.db import make_engine, make_session_factory, upgrade_database
 
 

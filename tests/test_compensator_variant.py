@@ -81,3 +81,17 @@ def test_web_training_stage_uses_the_cli_rule():
     web, _ = campaign_gains(grid, mlp, seed=5)
     cli, _ = compensator_gains(mlp, PLANT, seed=5, kp_grid=(0.0, 0.1), ki_grid=(0.2, 0.5))
     assert (web.kp, web.ki, web.kd) == (cli.kp, cli.ki, cli.kd)
+
+
+def test_the_web_trains_the_cli_net_by_default() -> None:
+    """The same seed gives the same gains on the web and the CLI only if both train the same
+    net: the web's training defaults are the replication's NET_KWARGS."""
+    from app.jobs.campaigns import TrainingOptions
+    from app.jobs.training import _net_kwargs
+    from app.replication import NET_KWARGS
+    from app.web.schemas import TrainingIn
+
+    web = TrainingIn()
+    assert {k: getattr(web, k) for k in NET_KWARGS} == NET_KWARGS
+    assert {k: getattr(TrainingOptions(), k) for k in NET_KWARGS} == NET_KWARGS
+    assert _net_kwargs({}) == NET_KWARGS

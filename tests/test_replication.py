@@ -120,7 +120,39 @@ def test_outputs_written_and_model_artefact_loads(rep, tmp_path):
     assert meta["training"]["cv"]["r2"] == pytest.approx(rep.cv.r2)
     x = np.array([[3.0, 0.2, 0.8]])
     assert mlp.predict(x) == pytest.approx(rep.net.predict(x))
-    assert len(paper_table(rep)) == 10
+    table = paper_table(rep)
+    assert len(table) == 12
+    # issue #10 item 4 on the variant, on the 10-repetition comparison noise
+    variant = [row for row in table if "drift-observer" in row[0]]
+    assert len(variant) == 2 and all(row[3] == "ok" for row in variant), variant
+
+
+def test_replication_json_adds_the_headline_and_per_run_validity(rep):
+    data = json.loads(json.dumps(rep.to_json(), default=float))
+    headline = data["allowable_drift"]["headline"]
+    assert set(headline) == {"off", "on", "drift-observer"}
+    for mode, h in headline.items():
+        for key in ("d_star_ma_s", "cumulative_a", "confidence", "probability"):
+            assert h[key] is not None, (mode, key)
+        assert h["confidence"] == 0.95 and h["probability"] == 0.01
+        assert h["cumulative_a"] == pytest.approx(h["d_star_ma_s"] * 1e-3 * h["run_duration_s"])
+    # without compensation the twin breaches well beyond the tested 90 mA/s, below the cap
+    off = headline["off"]
+    assert 90.0 < off["d_star_ma_s"] < off["search_cap_ma_s"] and off["limited_by"] == "exceedance"
+    # the old keys stay
+    for key in ("slope_a_per_n", "cumulative_drift_a", "conservative_cumulative_drift_a"):
+        assert key in data["allowable_drift"]
+    for phase in ("calibration", "evaluation"):
+        rows = data["runs"][phase]
+        assert rows and all("steady_state_force_n" in r for r in rows)  # old keys kept
+        for r in rows:
+            assert r["validity"]["valid"] in (True, False)
+            assert r["verdict"] in ("pass", "fail", "inconclusive", "invalid")
+            assert r["uncertainty"]["quasi_static"]["expanded_n"] > 0.0
+    cv = data["campaign_verdict"]
+    assert cv["counts"]["total"] == len(data["runs"]["evaluation"])
+    labels = [r["verdict"] for r in data["runs"]["evaluation"]]
+    assert cv["counts"]["pass"] == labels.count("pass")
 
 
 def test_both_compensators_are_reported_and_the_variant_holds(rep):

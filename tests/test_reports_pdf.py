@@ -163,10 +163,15 @@ def test_campaign_pdf_sections_and_numbers_match_the_store(client: TestClient) -
             in (row[0])
         )
         assert row[0].endswith(v["label"].upper())
-    failed = [
-        r for r in runs if r["conditions"]["phase"] == "evaluation" and not r["verdict"]["passed"]
-    ]
-    assert ("FAIL" if failed else "PASS") in text.split("Document id")[0]
+    labels = {r["verdict"]["label"] for r in runs if r["conditions"]["phase"] == "evaluation"}
+    expected = (
+        "FAIL"
+        if "fail" in labels
+        else "INCONCLUSIVE"
+        if labels & {"inconclusive", "invalid"}
+        else "PASS"
+    )
+    assert expected in text.split("Document id")[0]
 
     # data integrity: the SHA-256 of every channel of every run
     flat = text.replace("\n", " ")

@@ -16,6 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.analysis.iso15066 import LIMIT_TABLE
+from app.analysis.scoring import score_recording
 from app.analysis.validity import (
     CONTACT_THRESHOLD_N,
     check_validity,
@@ -29,7 +30,6 @@ from app.core.params import PlantParams, twin_device_calibration
 from app.core.physics import FDC2214_MAX_COUNTS
 from app.core.recording import RunRecording
 from app.core.twin import Conditions, simulate
-from app.jobs.scoring import score_recording
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app

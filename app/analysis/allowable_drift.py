@@ -157,9 +157,22 @@ class AllowableDrift:
     run_duration_s: float | None
     allowable_drift_rate_ma_s: float | None
     conservative_allowable_drift_rate_ma_s: float | None
+    #: (lowest, highest) steady-state force the line was fitted on (N)
+    fitted_force_range_n: tuple[float, float] = (float("nan"), float("nan"))
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out["fitted_force_range_n"] = list(self.fitted_force_range_n)
+        out["role"] = "secondary: the paper's linear method (headline: D*, Monte Carlo)"
+        if self.extrapolated:
+            lo, hi = self.fitted_force_range_n
+            out["label"] = (
+                f"paper's linear method, fitted on {lo:.0f}-{hi:.0f} N and extrapolated to "
+                f"{self.limit_n:.0f} N"
+            )
+        else:
+            out["label"] = "paper's linear method"
+        return out
 
 
 @dataclass(frozen=True)
@@ -290,6 +303,7 @@ def compute_allowable_drift(
         run_duration_s=duration,
         allowable_drift_rate_ma_s=drift_rate_ma_s(cumulative, duration),
         conservative_allowable_drift_rate_ma_s=drift_rate_ma_s(conservative_cumulative, duration),
+        fitted_force_range_n=(float(np.min(force)), float(np.max(force))),
     )
 
 

@@ -65,7 +65,17 @@ def ols_fit(x: np.ndarray, y: np.ndarray) -> LinearFit:
     sse = float(np.sum((y - (slope * x + intercept)) ** 2))
     sst = float(np.sum((y - y_mean) ** 2))
     r2 = 1.0 - sse / sst if sst > 0.0 else float("nan")
-    return LinearFit(slope=slope, intercept=intercept, r2=r2)
+    n = x.size
+    covariance = None
+    if n > 2:
+        # OLS covariance of (slope, intercept): s²·(XᵀX)⁻¹ with s² = SSE/(n − 2)
+        s2 = sse / (n - 2)
+        var_slope = s2 / sxx
+        covariance = (
+            (var_slope, -x_mean * var_slope),
+            (-x_mean * var_slope, s2 * (1.0 / n + x_mean * x_mean / sxx)),
+        )
+    return LinearFit(slope=slope, intercept=intercept, r2=r2, covariance=covariance)
 
 
 def _column_array(values, column: str, source: str | None) -> np.ndarray:

@@ -377,15 +377,47 @@ def _extrapolation(
 
 
 def judged_verdict(verdict: dict[str, Any], validity: dict[str, Any]) -> dict[str, Any]:
-    """A stored verdict dict with its validity: an invalid run gets ``label`` ``"invalid"``,
-    ``passed`` ``None`` (neither pass nor fail) and its validity messages as ``reasons``."""
+    """A stored verdict dict with its validity and, where assessed, its uncertainty.
+
+    An invalid run gets ``label`` ``"invalid"``, ``passed`` ``None`` (neither pass nor fail)
+    and its validity messages as ``reasons``. A valid run with an ``uncertainty`` section
+    (:func:`app.analysis.uncertainty.assess`) takes that section's label — ``pass`` (F + U ≤
+    limit), ``fail`` (F − U > limit) or ``inconclusive`` (``passed`` ``None``) — and an
+    inconclusive run's first reason names the force whose band straddles its limit.
+    """
+    from .uncertainty import inconclusive_reason
+
     out = dict(verdict)
     out["validity"] = validity
     if not validity.get("valid", True):
         out["label"] = "invalid"
         out["passed"] = None
         out["reasons"] = [str(r.get("message", r.get("id"))) for r in validity.get("reasons", [])]
+        return out
+    unc = out.get("uncertainty")
+    if unc:
+        label = unc["label"]
+        out["label"] = label
+        out["passed"] = {"pass": True, "fail": False}.get(label)
+        base = [r for r in out.get("reasons", []) if not str(r).startswith("inconclusive")]
+        out["reasons"] = [inconclusive_reason(unc), *base] if label == "inconclusive" else base
     return out
+
+
+def reassess_verdict(stored: dict[str, Any], repeatability) -> dict[str, Any]:
+    """A stored verdict re-assessed with a campaign's repeatability (its per-run budget kept);
+    a verdict without a budget (stored before uncertainty was assessed) is returned as is."""
+    from .uncertainty import assess
+
+    budget = stored.get("uncertainty_budget")
+    if not budget or "validity" not in stored:
+        return dict(stored)
+    point = dict(stored)
+    point["passed"] = (
+        stored.get("uncertainty", {}).get("point_label", stored.get("label")) == "pass"
+    )
+    point["uncertainty"] = assess(point, budget, repeatability)
+    return judged_verdict(point, stored["validity"])
 
 
 def _legacy_validity(verdict: dict[str, Any], metrics: dict[str, Any] | None) -> dict[str, Any]:
@@ -417,7 +449,8 @@ def verdict_view(
 ) -> dict[str, Any] | None:
     """The one way every surface (API, pages, PDF, exports, summaries) reads a stored verdict.
 
-    ``label`` is ``"pass"``, ``"fail"`` or ``"invalid"``; ``validity`` is always there (a
+    ``label`` is ``"pass"``, ``"fail"``, ``"inconclusive"`` or ``"invalid"``; ``validity`` is
+    always there (a
     verdict stored before validity was checked gets what its metrics still tell).
     """
     if verdict is None:
@@ -428,7 +461,7 @@ def verdict_view(
 
 
 def verdict_label(verdict: dict[str, Any] | None, metrics: dict[str, Any] | None = None) -> str:
-    """``"pass"``, ``"fail"``, ``"invalid"`` or ``""`` (no verdict)."""
+    """``"pass"``, ``"fail"``, ``"inconclusive"``, ``"invalid"`` or ``""`` (no verdict)."""
     v = verdict_view(verdict, metrics)
     return "" if v is None else str(v.get("label", ""))
 

@@ -68,7 +68,14 @@ def recording_to_bundle(
             "v_cmd_deg_s": rad_to_deg(rec.v_cmd_rad_s),
         },
         name=name,
-        sensor_extra=(
-            {} if (rng := cal.fit_force_range_n()) is None else {"force_fit_range_n": list(rng)}
-        ),
+        sensor_extra={
+            **(
+                {} if (rng := cal.fit_force_range_n()) is None else {"force_fit_range_n": list(rng)}
+            ),
+            **(
+                {}
+                if cal.force_fit.covariance is None
+                else {"force_fit_covariance": [list(r) for r in cal.force_fit.covariance]}
+            ),
+        },
     )

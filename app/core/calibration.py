@@ -21,12 +21,34 @@ class LinearFit:
     """y = slope · Δcounts + intercept, with the fit's coefficient of determination.
 
     Units: ``slope`` in [y-unit per count], ``intercept`` in [y-unit]; ``r2`` dimensionless
-    (NaN when unknown, e.g. a published preset without raw data).
+    (NaN when unknown, e.g. a published preset without raw data). ``covariance``: the OLS
+    covariance of (slope, intercept), ``[[var_slope, cov], [cov, var_intercept]]`` in the
+    squared units of each (``None`` when unknown: a published preset without its raw data).
     """
 
     slope: float
     intercept: float
     r2: float = float("nan")
+    covariance: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+    def __post_init__(self):
+        if self.covariance is not None:
+            c = np.asarray(self.covariance, dtype=float)
+            if c.shape != (2, 2) or not np.all(np.isfinite(c)):
+                raise ValueError(
+                    f"covariance must be a finite 2x2 matrix [[var_slope, cov], "
+                    f"[cov, var_intercept]], got {self.covariance!r}"
+                )
+            object.__setattr__(self, "covariance", ((c[0, 0], c[0, 1]), (c[1, 0], c[1, 1])))
+
+    def u_value(self, delta_counts) -> np.ndarray | None:
+        """Standard uncertainty of the fitted line's value at ``delta_counts`` (y-units), from
+        :attr:`covariance` (``u² = x²·var_s + var_i + 2·x·cov``); ``None`` when unknown."""
+        if self.covariance is None:
+            return None
+        x = np.asarray(delta_counts, dtype=float)
+        (vs, cv), (_, vi) = self.covariance
+        return np.sqrt(np.maximum(x * x * vs + vi + 2.0 * x * cv, 0.0))
 
     def __call__(self, delta_counts):
         return self.slope * np.asarray(delta_counts, dtype=float) + self.intercept
@@ -120,8 +142,8 @@ class DeviceCalibration:
     def from_dict(cls, data: dict) -> DeviceCalibration:
         return cls(
             name=data["name"],
-            force_fit=LinearFit(**data["force_fit"]),
-            deformation_fit=LinearFit(**data["deformation_fit"]),
+            force_fit=LinearFit(**_fit_fields(data["force_fit"])),
+            deformation_fit=LinearFit(**_fit_fields(data["deformation_fit"])),
             date=data.get("date", ""),
             source=data.get("source", ""),
             notes=data.get("notes", ""),
@@ -130,6 +152,13 @@ class DeviceCalibration:
                 None if data.get("force_range_n") is None else tuple(data["force_range_n"])
             ),
         )
+
+
+def _fit_fields(data: dict) -> dict:
+    out = dict(data)
+    if out.get("covariance") is not None:
+        out["covariance"] = tuple(tuple(float(v) for v in row) for row in out["covariance"])
+    return out
 
 
 #: The paper's published fits (§3.2): force = 0.00052·counts + 20.56 N, deformation =

@@ -121,7 +121,8 @@ def twin_device_calibration(plant: PlantParams | None = None) -> DeviceCalibrati
     r2 = 1.0 - np.sum((x_mm - pred) ** 2) / np.sum((x_mm - x_mm.mean()) ** 2)
     return DeviceCalibration(
         name="twin-default",
-        force_fit=LinearFit(1.0 / gain, 0.0, 1.0),
+        # a noise-free virtual test: the force line is exact (zero covariance)
+        force_fit=LinearFit(1.0 / gain, 0.0, 1.0, covariance=((0.0, 0.0), (0.0, 0.0))),
         deformation_fit=LinearFit(float(slope), float(intercept), float(r2)),
         source="virtual indentation test on the twin's surrogate (20–60 N)",
     )

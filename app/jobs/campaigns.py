@@ -27,13 +27,22 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from sqlalchemy.orm import Session
 
+from app.analysis.calibration_fit import ols_fit
+from app.analysis.campaign_verdict import (
+    RunVerdictInput,
+    campaign_repeatability,
+    campaign_verdict,
+)
 from app.analysis.iso15066 import DEFAULT_REGION, get_region
+from app.analysis.validity import reassess_verdict
 from app.campaigns import (
     CALIBRATION_SPEEDS_DEG_S,
     EVALUATION_DRIFTS_MA_S,
@@ -140,22 +149,47 @@ def _device(session: Session, device_id: int | None, kind: str, field_name: str)
     return dev
 
 
-def _raw_force_range(raw_data: dict[str, Any] | None) -> list[float] | None:
-    """[low, high] N of an uploaded indentation test's ``force_n`` column, if kept."""
+def _raw_force_columns(raw_data: dict[str, Any] | None) -> tuple[list[float], list[float]]:
+    """(Δcounts, force_n) of an uploaded indentation test, if kept (empty lists otherwise)."""
     text = (raw_data or {}).get("csv")
     if not text:
-        return None
+        return [], []
+    counts: list[float] = []
+    forces: list[float] = []
     try:
-        rows = csv.DictReader(io.StringIO(str(text).lstrip("\ufeff")))
-        forces = [
-            float(v)
-            for row in rows
-            for k, v in row.items()
-            if k and k.strip().lower() == "force_n" and v and v.strip()
-        ]
+        for row in csv.DictReader(io.StringIO(str(text).lstrip("\ufeff"))):
+            cells = {(k or "").strip().lower(): (v or "").strip() for k, v in row.items()}
+            f = cells.get("force_n", "")
+            c = cells.get("delta_counts", cells.get("counts", ""))
+            if f:
+                forces.append(float(f))
+                counts.append(float(c) if c else float("nan"))
     except (ValueError, csv.Error):
-        return None
+        return [], []
+    return counts, forces
+
+
+def _raw_force_range(raw_data: dict[str, Any] | None) -> list[float] | None:
+    """[low, high] N of an uploaded indentation test's ``force_n`` column, if kept."""
+    _, forces = _raw_force_columns(raw_data)
     return [min(forces), max(forces)] if forces else None
+
+
+def _raw_force_covariance(row) -> list[list[float]] | None:
+    """OLS covariance of the force fit's (slope, intercept) from the calibration's kept raw
+    data — only where refitting that data gives the row's own slope and intercept (a row whose
+    numbers were entered or changed by hand has no covariance to claim)."""
+    counts, forces = _raw_force_columns(row.raw_data)
+    x, y = np.asarray(counts, float), np.asarray(forces, float)
+    if x.size < 3 or not np.all(np.isfinite(x)) or float(np.ptp(x)) == 0.0:
+        return None
+    fit = ols_fit(x, y)
+    same = math.isclose(fit.slope, row.force_slope, rel_tol=1e-9, abs_tol=1e-15) and math.isclose(
+        fit.intercept, row.force_intercept, rel_tol=1e-9, abs_tol=1e-9
+    )
+    if not same or fit.covariance is None:
+        return None
+    return [list(r) for r in fit.covariance]
 
 
 def _sensor_calibration(session: Session, sensor_device_id: int | None) -> dict[str, Any]:
@@ -173,6 +207,9 @@ def _sensor_calibration(session: Session, sensor_device_id: int | None) -> dict[
             rng = _raw_force_range(c.raw_data)
             if rng is not None:
                 out["force_range_n"] = rng
+            cov = _raw_force_covariance(c)
+            if cov is not None:
+                out["force_fit_covariance"] = cov
             return out
     return calibration_to_conditions(twin_device_calibration())
 
@@ -443,13 +480,69 @@ def advance_campaign(system: JobSystem, campaign_id: int) -> None:
         elif campaign.model_id is None or "gains" not in campaign.config:
             return  # the training task advances the campaign when it is done
         if i + 1 == len(stages):
-            repo.set_campaign_status_if(s, campaign_id, [stage["status"]], "done")
+            refresh_uncertainty(s, campaign_id)
+            done = repo.set_campaign_status_if(s, campaign_id, [stage["status"]], "done")
+            if done is not None and system.headline_mc_runs > 0:
+                from app.jobs.headline import mark_queued
+
+                mark_queued(s, campaign_id)
+                system.enqueue_allowable_drift(campaign_id)
             return
         moved = repo.set_campaign_status_if(
             s, campaign_id, [stage["status"]], stages[i + 1]["status"]
         )
     if moved is not None:
         _enter_stage(system, moved, stages[i + 1])
+
+
+def verdict_inputs(runs: Iterable[Run]) -> list[RunVerdictInput]:
+    """The campaign-verdict rule's view of runs (repeated = same phase, speed, drift, comp)."""
+    return [
+        RunVerdictInput(
+            run_id=r.id,
+            condition=(r.conditions.get("phase"), r.speed_deg_s, r.drift_ma_s, r.compensation),
+            verdict=r.verdict,
+            metrics=r.metrics,
+            done=r.status == "done",
+        )
+        for r in runs
+    ]
+
+
+def refresh_uncertainty(session: Session, campaign_id: int) -> int:
+    """Re-assess every done run's verdict with the repeatability its campaign shows (pooled
+    per phase over repeated conditions, :mod:`app.analysis.campaign_verdict`); returns how many
+    verdicts changed. Called when a campaign is done and after an import."""
+    runs = [r for r in latest_attempts(all_runs(session, campaign_id)) if r.status == "done"]
+    by_phase: dict[Any, list[Run]] = {}
+    for r in runs:
+        by_phase.setdefault(r.conditions.get("phase"), []).append(r)
+    updates: dict[int, dict[str, Any]] = {}
+    for phase_runs in by_phase.values():
+        rep = campaign_repeatability(verdict_inputs(phase_runs))
+        for r in phase_runs:
+            if r.verdict and r.verdict.get("uncertainty_budget"):
+                updates[r.id] = reassess_verdict(r.verdict, rep)
+    changed = repo.reassess_run_verdicts(
+        session, updates, "re-assessed with the campaign's repeatability"
+    )
+    evaluation = [
+        r
+        for r in latest_attempts(all_runs(session, campaign_id))
+        if r.conditions.get("phase") != "calibration"
+    ]
+    repo.update_campaign(
+        session,
+        campaign_id,
+        config_updates={"verdict": campaign_verdict(verdict_inputs(evaluation))},
+    )
+    return changed
+
+
+def stored_verdict(campaign: Campaign) -> dict[str, Any] | None:
+    """The campaign verdict stored when it was done (``None`` before)."""
+    v = campaign.config.get("verdict")
+    return dict(v) if v else None
 
 
 def fail_campaign(system: JobSystem, campaign_id: int, from_status: str, error: str) -> None:

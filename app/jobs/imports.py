@@ -11,10 +11,10 @@ from collections.abc import Sequence
 from sqlalchemy.orm import Session
 
 from app.analysis.iso15066 import get_region
+from app.analysis.scoring import score_recording
 from app.bundles import RunBundle
-from app.jobs.campaigns import PRESET_UPLOAD, PlanError
+from app.jobs.campaigns import PRESET_UPLOAD, PlanError, refresh_uncertainty
 from app.jobs.recordings import bundle_channels, bundle_recording, bundle_spec
-from app.jobs.scoring import score_recording
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError
 from app.storage.records import Campaign, Run
@@ -36,7 +36,8 @@ def import_bundles(
     campaign_id: int | None = None,
     name: str | None = None,
 ) -> tuple[Campaign, list[Run]]:
-    """Store ``bundles`` as done runs of ``campaign_id`` (or of a new ``upload`` campaign)."""
+    """Store ``bundles`` as done runs of ``campaign_id`` (or of a new ``upload`` campaign), then
+    re-assess the campaign's verdicts with the repeatability its repeated runs show."""
     if not bundles:
         raise PlanError("bundles", f"{source_file}: no run in the bundle")
     if campaign_id is not None:
@@ -73,4 +74,6 @@ def import_bundles(
         if created is not None:
             repo.delete_campaign(session, created.id)
         raise
+    if refresh_uncertainty(session, campaign_id):
+        runs = [repo.get_run(session, r.id) for r in runs]
     return repo.get_campaign(session, campaign_id), runs

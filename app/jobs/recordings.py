@@ -63,6 +63,9 @@ _DEG_PER_RAD = 180.0 / math.pi
 #: run.json ``sensor`` key of the calibration's fitted force range ([low, high] N), written on
 #: export where known and read on import (an unknown key to older readers, kept on round trip).
 FORCE_RANGE_KEY = "force_fit_range_n"
+#: run.json ``sensor`` key of the force fit's OLS covariance ([[var_slope, cov], [cov,
+#: var_intercept]]), written on export where known (the measurement uncertainty uses it).
+COVARIANCE_KEY = "force_fit_covariance"
 
 
 def calibration_to_conditions(cal: DeviceCalibration) -> dict[str, Any]:
@@ -76,7 +79,16 @@ def calibration_to_conditions(cal: DeviceCalibration) -> dict[str, Any]:
     rng = cal.fit_force_range_n()
     if rng is not None:
         out["force_range_n"] = list(rng)
+    if cal.force_fit.covariance is not None:
+        out["force_fit_covariance"] = [list(r) for r in cal.force_fit.covariance]
     return out
+
+
+def _covariance(value: Any):
+    try:
+        return LinearFit(1.0, 0.0, covariance=value).covariance if value is not None else None
+    except (TypeError, ValueError):
+        return None
 
 
 def _force_range(value: Any) -> tuple[float, float] | None:
@@ -94,7 +106,11 @@ def run_calibration(run: Run) -> DeviceCalibration:
         raise ValueError(f"run {run.id} has no calibration in its conditions")
     return DeviceCalibration(
         name=str(c.get("name", "")),
-        force_fit=LinearFit(float(c["force_fit"][0]), float(c["force_fit"][1])),
+        force_fit=LinearFit(
+            float(c["force_fit"][0]),
+            float(c["force_fit"][1]),
+            covariance=_covariance(c.get("force_fit_covariance")),
+        ),
         deformation_fit=LinearFit(float(c["deformation_fit"][0]), float(c["deformation_fit"][1])),
         source=str(c.get("source", "")),
         force_range_n=_force_range(c.get("force_range_n")),
@@ -370,7 +386,10 @@ def bundle_recording(bundle: RunBundle, run_like: RunSpec) -> RunRecording:
     stop = bundle.meta.stop_time_s
     cal = DeviceCalibration(
         name="bundle",
-        force_fit=LinearFit(*bundle.meta.force_fit),
+        force_fit=LinearFit(
+            *bundle.meta.force_fit,
+            covariance=_covariance(bundle.meta.sensor_extra.get(COVARIANCE_KEY)),
+        ),
         deformation_fit=LinearFit(*bundle.meta.deformation_fit),
         force_range_n=_force_range(bundle.meta.sensor_extra.get(FORCE_RANGE_KEY)),
     )

@@ -24,11 +24,11 @@ from collections.abc import Sequence
 
 from huey.exceptions import TaskLockedException
 
+from app.analysis.scoring import score_recording
 from app.core.control import PIDGains
 from app.jobs import campaigns as campaign_jobs
 from app.jobs.executors import BatchRequest, ExecutedRun, Executor, RunInterrupted
 from app.jobs.recordings import recording_channels, run_calibration
-from app.jobs.scoring import score_recording
 from app.jobs.system import JobSystem
 from app.jobs.training import load_predictor
 from app.storage import repository as repo

@@ -12,6 +12,7 @@ task                       does
 ``cross_validate(mid)``    :func:`app.jobs.training.cross_validate_model`
 ``mismatch_campaign(cid)`` :func:`app.jobs.mismatch.analyse_campaign` (sim-vs-real mismatch)
 ``mismatch_run(rid)``      :func:`app.jobs.mismatch.analyse_run`
+``allowable_drift(cid)``   :func:`app.jobs.headline.compute_and_store` (D* per mode, at done)
 =========================  ===================================================================
 
 Use :meth:`JobSystem.enqueue_runs` etc. rather than the task handles.
@@ -36,6 +37,7 @@ class _Tasks:
     cross_validate: Any = None
     mismatch_campaign: Any = None
     mismatch_run: Any = None
+    allowable_drift: Any = None
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class JobSystem:
     sim_batch_size: int = 12
     #: Delay (s) before a physical run whose cell is busy is tried again (it stays queued).
     cell_busy_delay_s: float = 2.0
+    #: Monte-Carlo runs per drift rate of a done campaign's D* (0: not queued automatically).
+    headline_mc_runs: int = 2000
     _tasks: _Tasks = field(default_factory=_Tasks, repr=False)
 
     def enqueue_runs(self, run_ids: list[int]) -> None:
@@ -76,6 +80,12 @@ class JobSystem:
         """Queue the sim-vs-real mismatch analysis of a campaign (its entry must be queued)."""
         self._tasks.mismatch_campaign(int(campaign_id))
 
+    def enqueue_allowable_drift(self, campaign_id: int, *, n_runs: int | None = None) -> None:
+        """Queue the headline allowable drift D* of a done campaign (``n_runs`` Monte-Carlo
+        runs per drift rate, default :attr:`headline_mc_runs`)."""
+        n = self.headline_mc_runs if n_runs is None else int(n_runs)
+        self._tasks.allowable_drift(int(campaign_id), n)
+
     def enqueue_mismatch_run(self, run_id: int) -> None:
         """Queue the sim-vs-real mismatch analysis of one run (its entry must be queued)."""
         self._tasks.mismatch_run(int(run_id))
@@ -87,15 +97,17 @@ def make_job_system(
     *,
     executors: ExecutorRegistry | None = None,
     sim_batch_size: int = 12,
+    headline_mc_runs: int = 2000,
 ) -> JobSystem:
     """Register the tasks on ``huey`` and return the :class:`JobSystem` (call once per huey)."""
-    from app.jobs import mismatch, runner, training
+    from app.jobs import headline, mismatch, runner, training
 
     system = JobSystem(
         huey=huey,
         session_factory=session_factory,
         executors=default_executors() if executors is None else executors,
         sim_batch_size=sim_batch_size,
+        headline_mc_runs=headline_mc_runs,
     )
     tasks = system._tasks
 
@@ -123,7 +135,12 @@ def make_job_system(
     def mismatch_run(run_id: int) -> None:
         mismatch.analyse_run(system, run_id)
 
+    @huey.task(name="driftguard.allowable_drift", retries=0)
+    def allowable_drift(campaign_id: int, n_runs: int) -> None:
+        headline.compute_and_store(system, campaign_id, n_runs=n_runs)
+
     tasks.execute_runs = execute_runs
+    tasks.allowable_drift = allowable_drift
     tasks.train_model = train_model
     tasks.train_from = train_from
     tasks.cross_validate = cross_validate

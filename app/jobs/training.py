@@ -29,7 +29,7 @@ from app.jobs.recordings import load_recording
 from app.nn.artefact import data_sha256, load_model, save_model
 from app.nn.cv import cross_validate
 from app.nn.velocity_net import NumpyMLP, VelocityNet
-from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, compensator_gains
+from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS, compensator_gains
 from app.storage import repository as repo
 from app.storage.records import Run
 
@@ -70,10 +70,11 @@ def training_arrays(session: Session, runs: list[Run]) -> tuple[np.ndarray, np.n
 
 
 def _net_kwargs(options: dict[str, Any]) -> dict[str, Any]:
+    """Net options of a request; what it leaves out is ``driftguard replicate``'s."""
     return {
-        "hidden_units": int(options.get("hidden_units", 10)),
-        "l2": float(options.get("l2", 1e-4)),
-        "max_iter": int(options.get("max_iter", 1000)),
+        "hidden_units": int(options.get("hidden_units", NET_KWARGS["hidden_units"])),
+        "l2": float(options.get("l2", NET_KWARGS["l2"])),
+        "max_iter": int(options.get("max_iter", NET_KWARGS["max_iter"])),
     }
 
 

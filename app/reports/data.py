@@ -206,6 +206,8 @@ class ReportData:
     allowable_drift: dict[str, Any] | None = None
     allowable_drift_note: str = ""
     breach_search: dict[str, Any] | None = None
+    #: the campaign's headline D* (``campaign.config["headline"]``, app.jobs.headline)
+    headline: dict[str, Any] | None = None
     model: ModelCard | None = None
     model_note: str = ""
     integrity: tuple[SeriesHash, ...] = ()

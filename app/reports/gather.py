@@ -549,6 +549,8 @@ def _payload(
             for r in runs
         ],
         "allowable_drift": allowable,
+        "allowable_drift_headline": campaign.config.get("headline"),
+        "campaign_verdict": campaign.config.get("verdict"),
         "model": None
         if model is None
         else {"model_id": model.model_id, "sha256": model.sha256, "cv_r2": model.cv_r2},
@@ -632,6 +634,7 @@ def campaign_report_data(
         allowable_drift=allowable,
         allowable_drift_note=note,
         breach_search=campaign.config.get("breach_search"),
+        headline=campaign.config.get("headline"),
         model=model,
         model_note=model_note,
         integrity=integrity,

@@ -360,7 +360,31 @@ def _verdict_cell(label: str | None) -> tuple[str, FontFace]:
         return "FAIL", FontFace(emphasis="B", color=FAIL_C)
     if label == "invalid":
         return "INVALID", FontFace(emphasis="B", color=WARN_C)
+    if label == "inconclusive":
+        return "INCONCLUSIVE", FontFace(emphasis="B", color=WARN_C)
     return (label or "not judged").upper(), FontFace(emphasis="B", color=WARN_C)
+
+
+def _u_text(v: dict[str, Any], key: str) -> str:
+    """`` ± U (k = 2)`` of one judged force, or nothing when not assessed."""
+    u = ((v.get("uncertainty") or {}).get(key) or {}).get("expanded_n")
+    return "" if u is None else f" ± {num(u, 2, 'N')} (k = 2)"
+
+
+def _u_short(v: dict[str, Any], key: str) -> str:
+    u = ((v.get("uncertainty") or {}).get(key) or {}).get("expanded_n")
+    return "" if u is None or v.get("label") == "invalid" else f" ±{num(u, 1)}"
+
+
+def _u_note(v: dict[str, Any]) -> str:
+    unc = v.get("uncertainty")
+    if not unc:
+        return "not assessed (scored before measurement uncertainty was evaluated)"
+    return (
+        "pass if F + U <= limit, fail if F - U > limit, else inconclusive; U = 2 u_c (GUM) "
+        f"from the calibration fit ({unc.get('calibration_covariance')}), the sensor noise and "
+        f"the repeatability ({(unc.get('repeatability') or {}).get('note', 'not evaluated')})"
+    )
 
 
 def _flag(text: str) -> tuple[str, FontFace]:
@@ -435,25 +459,44 @@ def overall_result(data: ReportData) -> tuple[str, str]:
 
 
 def _overall(data: ReportData) -> tuple[str, str]:
+    """The campaign verdict rule (:mod:`app.analysis.campaign_verdict`): PASS only if every
+    evaluation run is done, valid and passes; FAIL if any valid run fails; else INCONCLUSIVE
+    (or INCOMPLETE while runs are not done, INVALID when no run is valid)."""
     judged = evaluated_runs(data)
     pending = [r for r in data.runs if r.status != "done"]
-    failed = [r for r in judged if not r.verdict.get("passed")]  # type: ignore[union-attr]
+    failed = [r for r in judged if _label(r) == "fail"]
+    unsure = [r for r in judged if _label(r) == "inconclusive"]
+    invalid = invalid_runs(data)
     if failed:
         ids = ", ".join(str(r.run_id) for r in failed[:12])
         more = " …" if len(failed) > 12 else ""
         return (
             "FAIL",
-            f"{len(failed)} of {len(judged)} judged runs exceed a limit (runs {ids}{more}).",
+            f"{len(failed)} of {len(judged)} judged runs exceed a limit by more than their "
+            f"expanded uncertainty (runs {ids}{more}).",
         )
-    if not judged and invalid_runs(data):
+    if not judged and invalid:
         return "INVALID", "No valid run: nothing was judged against the limits."
     if not judged:
         return "INCOMPLETE", "No run has a verdict yet."
+    if unsure:
+        ids = ", ".join(str(r.run_id) for r in unsure[:12])
+        return (
+            "INCONCLUSIVE",
+            f"{len(unsure)} of {len(judged)} judged runs lie within their expanded uncertainty "
+            f"(k = 2) of a limit (runs {ids}): neither a pass nor a fail can be stated.",
+        )
     if pending:
         return (
             "INCOMPLETE",
             f"All {len(judged)} judged runs are within the limits, but {len(pending)} runs are "
             "not done (see section 5).",
+        )
+    if invalid:
+        return (
+            "INCONCLUSIVE",
+            f"All {len(judged)} valid runs are within the limits, but {len(invalid)} evaluation "
+            "run(s) are invalid: a campaign passes only if every evaluation run is valid.",
         )
     if len(judged) == 1:
         return "PASS", "The run is within the quasi-static and transient limits."
@@ -779,6 +822,13 @@ def _protocol(pdf: _Doc) -> None:
         ("Drift compensation (NN + PID)", values(p.compensation)),
         ("PID gains", gains),
         (
+            "Compensator record",
+            "the paper's NN + PID (this campaign's compensator) meets a 10 % force spread over "
+            "0-90 mA/s with the no-drift force within 10 % on 5 of 10 twin seeds (3 "
+            "repetitions; README, Compensator); the drift-observer variant on 10 of 10 "
+            "(10 repetitions)",
+        ),
+        (
             (
                 "Repetition of this run",
                 f"{pdf.data.runs[0].repetition + 1} of {p.repetitions or '?'}",
@@ -935,7 +985,8 @@ def _run_table(pdf: _Doc, runs: Sequence[RunSummary]) -> None:
                 "on" if r.compensation else "off",
                 str(r.repetition + 1),
                 status,
-                num(v.get("quasi_static_force_n", m.get("steady_state_force_n")), 1),
+                num(v.get("quasi_static_force_n", m.get("steady_state_force_n")), 1)
+                + _u_short(v, "quasi_static"),
                 num(v.get("peak_transient_force_n"), 1),
                 qs_n,
                 qs_p,
@@ -954,7 +1005,7 @@ def _run_table(pdf: _Doc, runs: Sequence[RunSummary]) -> None:
             "Comp",
             "Rep",
             "Status",
-            "F_ss (N)",
+            "F_ss ± U\n(N, k=2)",
             "Peak TR\nF (N)",
             "QS\nmargin\n(N)",
             "QS\nmargin\n(%)",
@@ -964,7 +1015,7 @@ def _run_table(pdf: _Doc, runs: Sequence[RunSummary]) -> None:
             "Verdict",
         ],
         rows,
-        (8, 16, 11, 11, 9, 7, 11, 12, 13, 13, 12, 13, 12, 10, 14),
+        (8, 16, 10, 10, 8, 6, 11, 15, 12, 12, 11, 12, 11, 10, 16),
         align=(
             "RIGHT",
             "LEFT",
@@ -1092,14 +1143,15 @@ def _run_detail(pdf: _Doc, r: RunSummary) -> None:
                 ),
                 (
                     "Quasi-static",
-                    f"{num(v.get('quasi_static_force_n'), 2, 'N')} vs limit "
-                    f"{num(v.get('quasi_static_limit_n'), 0, 'N')}: margin {qs_n} ({qs_p})",
+                    f"{num(v.get('quasi_static_force_n'), 2, 'N')}{_u_text(v, 'quasi_static')} vs "
+                    f"limit {num(v.get('quasi_static_limit_n'), 0, 'N')}: margin {qs_n} ({qs_p})",
                 ),
                 (
                     "Transient",
-                    f"{num(v.get('peak_transient_force_n'), 2, 'N')} vs limit "
-                    f"{num(v.get('transient_limit_n'), 0, 'N')}: margin {tr_n} ({tr_p})",
+                    f"{num(v.get('peak_transient_force_n'), 2, 'N')}{_u_text(v, 'transient')} vs "
+                    f"limit {num(v.get('transient_limit_n'), 0, 'N')}: margin {tr_n} ({tr_p})",
                 ),
+                ("Uncertainty", _u_note(v)),
                 ("Reasons", "; ".join(v.get("reasons") or []) or "none (within all limits)"),
                 *common,
             ]
@@ -1148,9 +1200,58 @@ def _plots(pdf: _Doc) -> None:
             pdf.para("The run has no recorded traces.")
 
 
+def _headline(pdf: _Doc) -> None:
+    """D* per compensation mode first: the answer (app.jobs.headline)."""
+    h = pdf.data.headline or {"status": "not computed"}
+    pdf.subsection("Allowable drift D* (headline)")
+    pdf.para(
+        "D* is the largest drift rate at which the probability that a run exceeds the region's "
+        "quasi-static limit, or is never stopped by its stop rule, is at most 1 %, at 95 % "
+        "confidence (one-sided Clopper-Pearson bound "
+        "over a Monte-Carlo sweep of the twin calibrated to this campaign's own runs: Coulomb "
+        "friction and torque constant fitted with their covariance, plus the run-to-run spread "
+        "of the repetitions). A valid run failing below D* lowers it.",
+        size=8,
+    )
+    modes = h.get("modes") or {}
+    if h.get("status") != "done" or not modes:
+        pdf.para(
+            f"D*: {h.get('status', 'not computed')}{': ' + h['error'] if h.get('error') else ''}."
+        )
+        return
+    rows = []
+    for mode, m in modes.items():
+        if m.get("d_star_ma_s") is None:
+            rows.append([mode, DASH, DASH, f"not computed: {m.get('reason')}"])
+            continue
+        notes = f"tested up to {num(m.get('tested_drift_max_ma_s'), 0, 'mA/s')}"
+        if m.get("extrapolated"):
+            notes += ", extrapolated"
+        if m.get("at_search_cap"):
+            notes += "; no breach up to the search cap: a lower bound"
+        elif m.get("limited_by") == "not_stopped":
+            notes += "; limited by runs the stop rule never stopped"
+        if m.get("no_contact_at_d_star"):
+            notes += f"; {m['no_contact_at_d_star']} of {m.get('n_monte_carlo')} never touched"
+        if m.get("contradictions"):
+            ids = ", ".join(str(c.get("run_id")) for c in m["contradictions"])
+            notes += f"; lowered by failing run(s) {ids}"
+        rows.append(
+            [
+                mode,
+                (">= " if m.get("at_search_cap") else "") + num(m["d_star_ma_s"], 0, "mA/s"),
+                f"{num(m.get('cumulative_a'), 2, 'A')} over {num(m.get('run_duration_s'), 1, 's')}",
+                notes,
+            ]
+        )
+    pdf.grid(["Compensation", "D*", "Cumulative drift", "Notes"], rows, (0.16, 0.18, 0.26, 0.40))
+
+
 def _allowable(pdf: _Doc) -> None:
     d = pdf.data
     pdf.section(CAMPAIGN_SECTIONS[6])
+    _headline(pdf)
+    pdf.subsection("Paper's linear method (secondary)")
     a = d.allowable_drift
     if a is None:
         pdf.para(d.allowable_drift_note or "Not available.")

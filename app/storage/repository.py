@@ -752,6 +752,28 @@ def finish_run(
     )
 
 
+def reassess_run_verdicts(
+    session: Session, verdicts: Mapping[int, Mapping[str, Any]], note: str
+) -> int:
+    """Replace the verdicts of done runs (``{run_id: verdict}``) in one transaction, appending
+    ``note`` and the new label to each changed run's log; returns how many changed. A run that
+    is not ``done`` is left alone (its verdict is not final)."""
+
+    def work() -> int:
+        changed = 0
+        for run_id, verdict in verdicts.items():
+            row = session.get(RunRow, run_id)
+            if row is None or row.status != "done" or row.verdict == dict(verdict):
+                continue
+            old = (row.verdict or {}).get("label")
+            row.verdict = dict(verdict)
+            row.log = (row.log or "") + f"{note}: verdict {old} -> {verdict.get('label')}\n"
+            changed += 1
+        return changed
+
+    return _write(session, work)
+
+
 def fail_run(session: Session, run_id: int, error: str) -> Run:
     """queued/running → failed, recording ``error`` (e.g. a traceback)."""
     return transition_run(session, run_id, "failed", error=error)

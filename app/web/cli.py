@@ -97,7 +97,9 @@ def worker(
     settings = get_settings()
     engine = make_engine(settings.database_url)
     huey = make_huey(settings)
-    system = make_job_system(huey, make_session_factory(engine))
+    system = make_job_system(
+        huey, make_session_factory(engine), headline_mc_runs=settings.headline_mc_runs
+    )
     if recover:
         from app.jobs.recovery import recover_orphaned_runs
 

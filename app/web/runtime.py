@@ -35,5 +35,9 @@ def make_runtime(settings: Settings, *, immediate_queue: bool = False) -> WebRun
     """Engine + sessions for ``settings.database_url`` and the job system on its queue."""
     engine = make_engine(settings.database_url)
     factory = make_session_factory(engine)
-    jobs = make_job_system(make_huey(settings, immediate=immediate_queue), factory)
+    jobs = make_job_system(
+        make_huey(settings, immediate=immediate_queue),
+        factory,
+        headline_mc_runs=settings.headline_mc_runs,
+    )
     return WebRuntime(settings=settings, engine=engine, session_factory=factory, jobs=jobs)

@@ -132,13 +132,21 @@ class AcceptedOut(BaseModel):
 Speed = Field(gt=0.0, le=180.0)
 
 
+_TRAINING_DEFAULTS = TrainingOptions()
+
+
 class TrainingIn(BaseModel):
+    """Velocity-net training options; the defaults are ``driftguard replicate``'s
+    (:data:`app.replication.NET_KWARGS`), so the web and the CLI train the same net."""
+
     model_config = ConfigDict(extra="forbid")
 
-    hidden_units: int = Field(default=10, ge=1, le=200)
-    l2: float = Field(default=1e-4, ge=0.0, le=10.0)
-    max_iter: int = Field(default=1000, ge=1, le=20000)
-    cv_folds: int = Field(default=5, ge=0, le=20, description="0 = no cross-validation")
+    hidden_units: int = Field(default=_TRAINING_DEFAULTS.hidden_units, ge=1, le=200)
+    l2: float = Field(default=_TRAINING_DEFAULTS.l2, ge=0.0, le=10.0)
+    max_iter: int = Field(default=_TRAINING_DEFAULTS.max_iter, ge=1, le=20000)
+    cv_folds: int = Field(
+        default=_TRAINING_DEFAULTS.cv_folds, ge=0, le=20, description="0 = no cross-validation"
+    )
 
 
 class GainsIn(BaseModel):
@@ -240,10 +248,22 @@ class CampaignOut(BaseModel):
     model_id: int | None
     created_at: float
     updated_at: float
+    verdict: dict[str, Any] | None = Field(
+        default=None,
+        description="campaign verdict (pass / fail / inconclusive with counts), set when done",
+    )
+    headline: dict[str, Any] = Field(
+        default_factory=dict,
+        description="headline allowable drift D* per compensation mode and its status",
+    )
 
     @classmethod
     def of(cls, c: Campaign) -> CampaignOut:
-        return cls(**asdict(c))
+        return cls(
+            **asdict(c),
+            verdict=c.config.get("verdict"),
+            headline=c.config.get("headline") or {"status": "not computed"},
+        )
 
 
 class ProgressOut(BaseModel):

@@ -18,9 +18,11 @@ from typing import Any
 import numpy as np
 
 from app.analysis.allowable_drift import compute_allowable_drift, paper_style
+from app.analysis.campaign_verdict import RunVerdictInput
+from app.analysis.campaign_verdict import campaign_verdict as _campaign_verdict
 from app.analysis.iso15066 import DEFAULT_REGION, LIMIT_TABLE, get_region
 from app.analysis.validity import verdict_view
-from app.storage.records import Run
+from app.storage.records import Campaign, Run
 
 
 def evaluation_runs(runs: Sequence[Run]) -> list[Run]:
@@ -73,7 +75,8 @@ def condition_table(runs: Sequence[Run], region_id: str | None) -> list[dict[str
         if not rs:
             label = "invalid"
         else:
-            label = "pass" if all(v.get("passed") for v in verdicts) else "fail"
+            labels = {v.get("label") for v in verdicts}
+            label = "fail" if "fail" in labels else "pass" if labels == {"pass"} else "inconclusive"
         out.append(
             {
                 "speed_deg_s": speed,
@@ -99,6 +102,26 @@ def condition_table(runs: Sequence[Run], region_id: str | None) -> list[dict[str
             }
         )
     return out
+
+
+def campaign_verdict(campaign: Campaign, runs: Sequence[Run]) -> dict[str, Any]:
+    """The campaign verdict (pass / fail / inconclusive with counts): the one stored when the
+    campaign was done, else computed now from its evaluation runs (``stored`` says which)."""
+    stored = campaign.config.get("verdict")
+    if stored:
+        return {**stored, "stored": True}
+    ev = [r for r in runs if r.conditions.get("phase") != "calibration"]
+    inputs = [
+        RunVerdictInput(
+            run_id=r.id,
+            condition=(r.speed_deg_s, r.drift_ma_s, r.compensation),
+            verdict=r.verdict,
+            metrics=r.metrics,
+            done=r.status == "done",
+        )
+        for r in ev
+    ]
+    return {**_campaign_verdict(inputs), "stored": False}
 
 
 def allowable_drift(runs: Sequence[Run], region_id: str | None) -> dict[str, Any]:

@@ -19,6 +19,8 @@ from scipy import stats
 from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignStateError, PlanError
+from app.jobs.headline import queue as queue_headline
+from app.jobs.headline import stored as stored_headline
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
 from app.storage.records import Campaign, Run
@@ -419,8 +421,19 @@ def campaign_allowable_drift(
             "analysis": analysis,
             "band": band,
             "problem": problem,
+            "headline": stored_headline(campaign),
         },
     )
+
+
+@router.post("/campaigns/{campaign_id}/allowable-drift/compute")
+def campaign_compute_headline(campaign_id: int, jobs: JobsDep, user: CurrentUser):
+    """Queue the headline D* of a done campaign, then back to the page (303)."""
+    try:
+        queue_headline(jobs, campaign_id, n_runs=jobs.headline_mc_runs or 2000)
+    except ValueError:
+        pass  # the page says the campaign is not done
+    return see_other(f"/campaigns/{campaign_id}/allowable-drift")
 
 
 _BREACH_LOCK = threading.Lock()

@@ -157,6 +157,7 @@ STATUS_CLASSES = {
     "failed": "bad",
     "fail": "bad",
     "invalid": "warn",
+    "inconclusive": "warn",
     "interrupted": "bad",
     "cancelled": "muted",
     "cancelling": "warn",

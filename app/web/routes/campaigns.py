@@ -9,6 +9,8 @@ from fastapi import APIRouter, Query, status
 from app.analysis.iso15066 import LIMIT_TABLE
 from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
+from app.jobs.headline import queue as queue_headline
+from app.jobs.headline import stored as stored_headline
 from app.storage import repository as repo
 from app.web import summaries
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
@@ -110,6 +112,7 @@ def campaign_verdicts(campaign_id: int, session: SessionDep, user: CurrentUser) 
         "campaign_id": campaign_id,
         "body_region": campaign.body_region,
         "limit_table": dict(LIMIT_TABLE),
+        "campaign_verdict": summaries.campaign_verdict(campaign, runs),
         "n_invalid_excluded": len(invalid),
         "conditions": summaries.condition_table(runs, campaign.body_region),
         "runs": [
@@ -131,13 +134,40 @@ def campaign_verdicts(campaign_id: int, session: SessionDep, user: CurrentUser) 
 def campaign_allowable_drift(
     campaign_id: int, session: SessionDep, user: CurrentUser
 ) -> dict[str, Any]:
-    """Paper-style allowable drift from the no-compensation runs (I_ss vs F fit, conservative
-    95 % prediction bound); 409 while the campaign lacks the points."""
+    """The headline allowable drift D* per compensation mode (``headline``: computed in the
+    background when the campaign is done; its ``status`` says where it is), then the paper's
+    linear method from the no-compensation runs (I_ss vs F fit, conservative 95 % prediction
+    bound) as secondary results; 409 while the campaign lacks the points for either."""
     campaign = repo.get_campaign(session, campaign_id)
     runs = cj.latest_attempts(cj.all_runs(session, campaign_id))
+    headline = stored_headline(campaign)
     try:
-        return summaries.allowable_drift(runs, campaign.body_region)
+        paper = summaries.allowable_drift(runs, campaign.body_region)
     except ValueError as exc:
+        if headline.get("status") == "done" and headline.get("modes"):
+            return {"headline": headline, "paper_method": None, "paper_method_note": str(exc)}
         raise ApiProblem(
             409, "not-enough-data", "Not enough results", f"allowable drift: {exc}"
         ) from exc
+    return {"headline": headline, **paper}
+
+
+@router.post("/{campaign_id}/allowable-drift", status_code=202)
+def queue_allowable_drift(
+    campaign_id: int,
+    jobs: JobsDep,
+    user: CurrentUser,
+    n_runs: Annotated[int | None, Query(ge=300, le=100_000)] = None,
+) -> dict[str, Any]:
+    """Queue (again) the headline D* of a done campaign (``n_runs`` Monte-Carlo runs per drift
+    rate; default the service's ``DRIFTGUARD_HEADLINE_MC_RUNS``, 2000 if that is 0)."""
+    n = n_runs or jobs.headline_mc_runs or 2000
+    try:
+        queue_headline(jobs, campaign_id, n_runs=n)
+    except ValueError as exc:
+        raise ApiProblem(409, "campaign-not-done", "Campaign not done", str(exc)) from exc
+    with jobs.session_factory() as s:
+        return {
+            "campaign_id": campaign_id,
+            "headline": stored_headline(repo.get_campaign(s, campaign_id)),
+        }

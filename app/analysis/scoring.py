@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from app.analysis.iso15066 import DEFAULT_REGION, LIMIT_TABLE, get_region
-from app.analysis.metrics import run_metrics
+from app.analysis.metrics import MetricSettings, run_metrics
+from app.analysis.uncertainty import assess, measurement_budget
 from app.analysis.validity import check_validity, judged_verdict
 from app.analysis.verdict import verdict
 from app.core.params import PlantParams
@@ -53,7 +54,10 @@ def score_recording(
     null).
 
     The verdict is routed through the run's validity (:mod:`app.analysis.validity`): an invalid
-    run's verdict is ``invalid`` with its reasons, never pass or fail. ``stop_reason``: the
+    run's verdict is ``invalid`` with its reasons, never pass or fail. A valid run's label
+    carries its measurement uncertainty (:mod:`app.analysis.uncertainty`: calibration and
+    sensor noise here; a campaign adds the repeatability of its repeated runs when it is
+    done): ``pass``, ``fail`` or ``inconclusive``. ``stop_reason``: the
     recorded one (an executor's id), else the stop rule if the run stopped. ``drift_a_per_s``:
     the commanded drift (default ``rec.conditions["drift_a_per_s"]``). The verdict names the
     limit table and what was assessed (force only unless ``measures_pressure``).
@@ -84,6 +88,17 @@ def score_recording(
         "limit_table": dict(LIMIT_TABLE),
         "assessed": dict(PRESSURE_TOO if measures_pressure else FORCE_ONLY),
     }
+    st = np.asarray(rec.sensor_t_s, float)
+    budget = measurement_budget(
+        sensor_t_s=st,
+        force_n=rec.force_n,
+        settle_mask=st >= st[-1] - MetricSettings().settle_window_s,
+        steady_state_force_n=v.quasi_static_force_n,
+        peak_transient_force_n=v.peak_transient_force_n,
+        calibration=rec.calibration,
+    )
+    judged["uncertainty_budget"] = budget
+    judged["uncertainty"] = assess(judged, budget)
     judged = judged_verdict(judged, validity)
     if stop_reason is None:
         stop_reason = STOPPED_BY_RULE if stopped else NOT_STOPPED

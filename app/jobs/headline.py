@@ -1,0 +1,142 @@
+"""The campaign's headline allowable drift D* per compensation mode, computed once in the
+background when a campaign is done and stored on it (``campaign.config["headline"]``), so
+the web page, the PDF and the API show the same numbers without a synchronous sweep.
+
+``config["headline"]`` is ``{"status": "queued" | "running" | "done" | "failed", "modes":
+{"off": {...}, "on": {...}}, "error": ...}``; each mode is
+:func:`app.analysis.drift_probability.headline_drift`'s dict (``d_star_ma_s``,
+``cumulative_a``, ``confidence``, ``probability``, ...).
+"""
+
+from __future__ import annotations
+
+import traceback
+from typing import TYPE_CHECKING, Any
+
+from app.analysis.drift_probability import Compensator, ObservedRun, headline_drift
+from app.analysis.iso15066 import DEFAULT_REGION, get_region
+from app.analysis.validity import verdict_view
+from app.core.control import PIDGains
+from app.core.params import PlantParams
+from app.jobs import campaigns as campaign_jobs
+from app.storage import repository as repo
+from app.storage.records import Campaign, Run
+
+if TYPE_CHECKING:
+    from app.jobs.system import JobSystem
+
+KEY = "headline"
+#: Monte-Carlo runs per evaluated drift rate (see the analysis module).
+MC_RUNS = 2000
+
+
+def observed(runs: list[Run], compensation: bool) -> list[ObservedRun]:
+    """Valid, done evaluation runs of one compensation mode."""
+    out = []
+    for r in campaign_jobs.latest_attempts(runs):
+        if r.status != "done" or r.compensation != compensation or not r.metrics:
+            continue
+        if r.conditions.get("phase") == "calibration":
+            continue
+        v = verdict_view(r.verdict, r.metrics) or {}
+        if v.get("label") == "invalid" or r.metrics.get("steady_state_force_n") is None:
+            continue
+        c = r.conditions
+        out.append(
+            ObservedRun(
+                speed_deg_s=r.speed_deg_s,
+                drift_ma_s=r.drift_ma_s,
+                force_n=float(r.metrics["steady_state_force_n"]),
+                stop_time_s=r.stop_time_s,
+                run_duration_s=r.metrics.get("run_duration_s"),
+                stop_threshold_a=float(c.get("stop_current_a", 1.75)),
+                stop_signal=str(c.get("stop_signal", "measured")),
+                median_window=int(c.get("median_window", 40)),
+                failed=v.get("label") == "fail",
+                run_id=r.id,
+            )
+        )
+    return out
+
+
+def _compensator(session, campaign: Campaign) -> Compensator:
+    gains = campaign.config.get("gains")
+    if campaign.model_id is None or not gains:
+        return Compensator()
+    from app.jobs.training import load_predictor
+
+    return Compensator(
+        predictor=load_predictor(session, campaign.model_id),
+        gains=PIDGains(**{k: float(v) for k, v in gains.items() if k in ("kp", "ki", "kd")}),
+    )
+
+
+def compute(session, campaign: Campaign, *, n_runs: int = MC_RUNS) -> dict[str, Any]:
+    """D* of each compensation mode the campaign ran (pure apart from loading its rows)."""
+    runs = campaign_jobs.all_runs(session, campaign.id)
+    limit = get_region(campaign.body_region or DEFAULT_REGION).force_quasi_static_n
+    seed = int(campaign.config.get("request", {}).get("seed", 0))
+    modes: dict[str, Any] = {}
+    for name, comp_on in (("off", False), ("on", True)):
+        obs = observed(runs, comp_on)
+        if not obs:
+            continue
+        modes[name] = headline_drift(
+            obs,
+            plant=PlantParams(),
+            limit_n=limit,
+            compensation=comp_on,
+            compensator=_compensator(session, campaign) if comp_on else Compensator(),
+            seed=seed + 5,
+            n_runs=n_runs,
+        )
+    return modes
+
+
+def mark_queued(session, campaign_id: int) -> None:
+    repo.update_campaign(session, campaign_id, config_updates={KEY: {"status": "queued"}})
+
+
+def compute_and_store(system: JobSystem, campaign_id: int, *, n_runs: int = MC_RUNS) -> None:
+    """The ``allowable_drift`` task: compute and store ``config["headline"]``."""
+    with system.session_factory() as s:
+        campaign = repo.get_campaign(s, campaign_id)
+        repo.update_campaign(s, campaign_id, config_updates={KEY: {"status": "running"}})
+        try:
+            modes = compute(s, campaign, n_runs=n_runs)
+        except Exception as exc:  # stored, shown; the campaign's runs are untouched
+            repo.update_campaign(
+                s,
+                campaign_id,
+                config_updates={
+                    KEY: {
+                        "status": "failed",
+                        "error": f"{type(exc).__name__}: {exc}",
+                        "traceback": traceback.format_exc(limit=5),
+                    }
+                },
+            )
+            return
+        repo.update_campaign(
+            s, campaign_id, config_updates={KEY: {"status": "done", "modes": modes}}
+        )
+
+
+def stored(campaign: Campaign) -> dict[str, Any]:
+    """The stored headline (``{"status": "not computed"}`` when none was queued)."""
+    return dict(campaign.config.get(KEY) or {"status": "not computed"})
+
+
+def queue(system: JobSystem, campaign_id: int, *, n_runs: int | None = None) -> None:
+    """Mark the headline queued and queue its task (a done campaign; raises ValueError else)."""
+    with system.session_factory() as s:
+        campaign = repo.get_campaign(s, campaign_id)
+        if campaign.status != "done":
+            raise ValueError(
+                f"campaign {campaign_id} is {campaign.status!r}; D* needs a done campaign"
+            )
+        mark_queued(s, campaign_id)
+    system.enqueue_allowable_drift(campaign_id, n_runs=n_runs)
+
+
+__all__ = ["KEY", "compute", "compute_and_store", "mark_queued", "observed", "stored"]
