@@ -19,7 +19,6 @@ from app.analysis.drift_probability import (
     ObservedRun,
     apply_contradictions,
     headline_drift,
-    upper_bound,
 )
 from app.campaigns import RunSpec, run_campaign
 from app.core.params import PlantParams
@@ -29,14 +28,6 @@ from app.storage.db import upgrade_database
 from app.web.app import create_app
 
 LIMIT_N = 160.0
-
-
-def test_upper_bound_is_clopper_pearson() -> None:
-    # k = 0: 1 − (1 − conf)^(1/n) (the "rule of three" for large n)
-    assert upper_bound(0, 299, 0.95) == pytest.approx(1 - 0.05 ** (1 / 299), rel=1e-9)
-    assert upper_bound(0, 299, 0.95) < 0.01 < upper_bound(0, 290, 0.95)
-    assert upper_bound(10, 1000, 0.95) > 0.01 > upper_bound(3, 1000, 0.95)
-    assert upper_bound(5, 5, 0.95) == 1.0
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +67,9 @@ def test_d_star_holds_on_the_truth(headline) -> None:
     d = h["d_star_ma_s"]
     assert h["confidence"] == 0.95 and h["probability"] == 0.01
     assert 90.0 < d < 2000.0 and h["extrapolated"] and not h["at_search_cap"]
-    assert h["p_upper_at_d_star"] <= 0.01
+    assert h["p_upper_at_d_star"] <= 0.01 and 10 <= h["n_parameter_draws"] <= 30
+    draws = h["calibration"]["parameter_draws"]
+    assert draws["drawn"] == 60 and draws["used"] == min(draws["consistent"], 30)
     assert h["cumulative_a"] == pytest.approx(d * 1e-3 * h["run_duration_s"])
     # on noise it never saw, the plant it was calibrated from breaches at most rarely at D*,
     # and often well above it
@@ -84,8 +77,12 @@ def test_d_star_holds_on_the_truth(headline) -> None:
     assert _true_exceedance(1.5 * d) > 0.2
     cal = h["calibration"]
     assert cal["n_runs"] == 12 and cal["n_conditions"] == 4
-    # the fitted torque constant comes back near the plant's 22.7 N·m/A
-    assert cal["parameters"]["torque_constant_nm_per_a"] == pytest.approx(22.7, rel=0.2)
+    # the plant's torque constant (22.7 N·m/A) lies within 3 standard uncertainties of the fit
+    kt, u_kt = (
+        cal["parameters"]["torque_constant_nm_per_a"],
+        cal["standard_uncertainty"]["torque_constant_nm_per_a"],
+    )
+    assert 0.0 < u_kt < 0.5 * kt and abs(kt - 22.7) <= 3.0 * u_kt, (kt, u_kt)
 
 
 def test_a_failing_run_below_d_star_lowers_it(campaign_runs) -> None:
@@ -145,7 +142,7 @@ def test_web_pdf_and_api_give_the_same_d_star(served) -> None:
     assert camp["headline"]["status"] == "done", camp["headline"]
     api = client.get(f"/api/v1/campaigns/{cid}/allowable-drift").json()
     h = api["headline"]["modes"]["off"]
-    assert h["n_monte_carlo"] == 400 and 120.0 < h["d_star_ma_s"] < 2000.0
+    assert 200 <= h["n_monte_carlo"] <= 400 and 120.0 < h["d_star_ma_s"] < 2000.0
     assert api["role"].startswith("secondary")  # the paper's linear method comes second
     d_txt = f"{h['d_star_ma_s']:.0f}"
     page = client.get(f"/campaigns/{cid}/allowable-drift").text
@@ -168,7 +165,7 @@ def test_recompute_is_queued_only_for_a_done_campaign(served) -> None:
     client, cid = served
     r = client.post(f"/api/v1/campaigns/{cid}/allowable-drift", params={"n_runs": 300})
     assert r.status_code == 202 and r.json()["headline"]["status"] == "done"
-    assert r.json()["headline"]["modes"]["off"]["n_monte_carlo"] == 300
+    assert r.json()["headline"]["modes"]["off"]["n_monte_carlo"] <= 300
     new = client.post(
         "/api/v1/campaigns",
         json={"name": "x", "preset": "custom", "speeds_deg_s": [4.0], "drifts_ma_s": [0.0]},

@@ -184,3 +184,24 @@ def test_replication_names_its_preset_and_states_the_presets_conflict(rep):
     bp = data["baseline_presets"]
     assert bp["paper-fit"]["force_at_paper_hold_current_n"] == pytest.approx(47.0, rel=0.01)
     assert bp["ur10-identified"]["current_for_paper_force_a"] > bp["paper"]["stop_threshold_a"]
+
+
+def test_the_web_service_tunes_the_same_gains_as_the_cli(rep, tmp_path):
+    """Issue #10 item 4: a paper-replication campaign through the web service with seed 0
+    stores the gains ``driftguard replicate --seed 0`` tunes (same data, net and rule)."""
+    from fastapi.testclient import TestClient
+
+    from app.settings import get_settings
+    from app.storage.db import upgrade_database
+    from app.web.app import create_app
+
+    settings = get_settings(data_dir=tmp_path / "data", headline_mc_runs=0)
+    upgrade_database(settings.database_url)
+    with TestClient(create_app(settings, immediate_queue=True)) as client:
+        r = client.post(
+            "/api/v1/campaigns",
+            json={"name": "paper", "preset": "paper-replication", "seed": 0, "queue": True},
+        )
+        assert r.status_code == 201 and r.json()["status"] == "done", r.text
+        gains = client.get(f"/api/v1/campaigns/{r.json()['id']}").json()["config"]["gains"]
+    assert gains["kp"] == pytest.approx(rep.gains.kp) and gains["ki"] == pytest.approx(rep.gains.ki)

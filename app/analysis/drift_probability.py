@@ -9,21 +9,26 @@ Method (one compensation mode of one campaign at a time):
    threshold, hence the force level) and the torque constant k_t (N·m/A; it sets how many
    newtons a drifted ampere hides, hence the slope of force against drift). Each run is
    predicted by the mean of ``fit_streams`` noisy twin runs of its conditions. Their covariance
-   is s²·(JᵀJ)⁻¹ with s² the residual variance.
-2. **Run-to-run spread.** The twin's own spread (current noise) is measured at the fit; the
-   spread the repetitions show (pooled within-condition SD; the fit's residual SD where no
-   condition was repeated) beyond it is added to every Monte-Carlo run as a normal term.
-3. **Monte Carlo.** ``n_runs`` draws of (τ_c, k_t) from the fit's normal approximation, each
-   with its own noise stream and spread term, are run through the batched twin at a drift rate
-   D (common random numbers across D). A run counts against D* when its force at rest is
-   above the limit or when the stop rule never fires; a run that has not stopped when the
-   others have is run on to the campaign's whole run duration and judged by the force it
-   presses with at its end (a compensator that halts the joint short of the surrogate without
-   a stop is no evidence that the stop protects; a stop before contact is safe and counts for
-   D*). The exceedance
-   probability's one-sided upper Clopper–Pearson bound at ``confidence`` is compared with
-   ``probability``. The search stops at 20× the largest tested drift rate (≥ 500 mA/s): a D*
-   there is a lower bound (``at_search_cap``).
+   is s²·(JᵀJ)⁻¹ with s² the larger of the runs' residual variance and the condition means'
+   lack-of-fit variance (C − 2 degrees of freedom for C conditions).
+2. **Run-to-run spread.** The twin's own spread (current noise; the stop latches on 10 ms
+   cycles, so forces come in steps) is simulated; the spread the repetitions show (pooled
+   within-condition SD; the fit's residual SD where no condition was repeated) beyond it is
+   added as a normal term s_x.
+3. **Monte Carlo.** ``n_runs // 20`` draws of (τ_c, k_t) from the fit's multivariate t
+   (ν = C − 2), kept only where the twin reproduces the recorded condition means
+   (:func:`consistent_draws`), each run through the batched twin on 20 noise streams at a
+   drift rate D (common random numbers across D). Per draw j the probability that a run
+   exceeds the limit is
+   p_j = (not stopped)/20 + (stopped)/20 · (1 − Φ((limit − μ_j)/√(σ_j² + s_x²)))
+   with μ_j, σ_j the mean and SD of its stopped runs' forces. A run whose stop rule never
+   fires counts as exceeding (a compensator that halts the joint short of the surrogate
+   without a stop is no evidence that the stop protects; a stop before contact is safe). A run
+   not stopped when the others are is run on to the campaign's whole run duration and judged
+   by the force it presses with at its end. The bound compared with ``probability`` is the
+   ``confidence`` quantile of p_j over the draws: at 95 % confidence about the calibration,
+   P ≤ 1 %. The search stops at 20× the largest tested drift rate (≥ 500 mA/s): a D* there is
+   a lower bound (``at_search_cap``).
 4. **D\\*** is the largest D below the first grid point (geometric grid, then bisection) whose
    bound exceeds ``probability``. A valid run of the campaign that fails below D\\* is a
    contradiction: it is listed and D\\* is lowered to the largest tested drift below it at
@@ -52,6 +57,8 @@ from .validity import CONTACT_THRESHOLD_N
 DEFAULT_PROBABILITY = 0.01
 DEFAULT_CONFIDENCE = 0.95
 DEFAULT_MC_RUNS = 2000
+#: Twin runs (noise streams) per parameter draw: the draw's mean and spread of the force.
+RUNS_PER_DRAW = 20
 #: Fitted parameters (plant field, step of the finite difference, lower bound).
 FIT_PARAMETERS = (
     ("coulomb_friction_nm", 1.0, -50.0),
@@ -94,13 +101,6 @@ class Compensator:
     @property
     def available(self) -> bool:
         return self.observer is not None or self.predictor is not None
-
-
-def upper_bound(k: int, n: int, confidence: float) -> float:
-    """One-sided upper Clopper–Pearson bound of a binomial proportion k/n."""
-    if k >= n:
-        return 1.0
-    return float(stats.beta.ppf(confidence, k + 1, n - k))
 
 
 class _Twin:
@@ -165,7 +165,7 @@ def _conditions(runs: Sequence[ObservedRun], repeat: int = 1):
     return speed, drift, thr, filt
 
 
-def calibrate(twin: _Twin, *, seed: int, fit_streams: int = 16, iterations: int = 6) -> dict:
+def calibrate(twin: _Twin, *, seed: int, fit_streams: int = 64, iterations: int = 6) -> dict:
     """Gauss–Newton fit of :data:`FIT_PARAMETERS` to the observed forces (see module doc)."""
     runs = twin.runs
     keys = sorted({(r.speed_deg_s, r.drift_ma_s, r.stop_threshold_a, r.stop_signal) for r in runs})
@@ -204,7 +204,16 @@ def calibrate(twin: _Twin, *, seed: int, fit_streams: int = 16, iterations: int 
     pred, per_stream = predict(theta)
     resid = y - pred
     dof = max(len(y) - p, 1)
-    s2 = float(np.sum(resid**2) / dof)
+    s2_runs = float(np.sum(resid**2) / dof)
+    # The curve is pinned by the condition means: their lack of fit (n_c-weighted, C − p
+    # degrees of freedom) is the variance the parameters carry when it exceeds the runs' own
+    # (pure-error vs lack-of-fit decomposition); the parameter draws use ν = C − p.
+    rows_arr = np.asarray(rows)
+    n_c = np.bincount(rows_arr, minlength=len(keys))
+    mean_resid = np.bincount(rows_arr, weights=resid, minlength=len(keys)) / np.maximum(n_c, 1)
+    dof_c = max(len(keys) - p, 1)
+    s2_lof = float(np.sum(n_c * mean_resid**2) / dof_c)
+    s2 = max(s2_runs, s2_lof)
     jac = np.empty((len(y), p))
     for j in range(p):
         e = np.zeros(p)
@@ -218,13 +227,44 @@ def calibrate(twin: _Twin, *, seed: int, fit_streams: int = 16, iterations: int 
         "standard_uncertainty": {
             n: float(math.sqrt(max(cov[j, j], 0.0))) for j, (n, _, _) in enumerate(FIT_PARAMETERS)
         },
-        "residual_sd_n": math.sqrt(s2),
+        "residual_sd_n": math.sqrt(s2_runs),
+        "lack_of_fit_sd_n": math.sqrt(s2_lof),
+        "parameter_dof": dof_c,
         "twin_spread_sd_n": twin_sd,
         "n_runs": len(y),
         "n_conditions": len(keys),
         "_theta": theta,
         "_cov": cov,
+        "_keys": reps,
+        "_ybar": np.bincount(rows_arr, weights=y, minlength=len(keys)) / np.maximum(n_c, 1),
+        "_n_c": n_c,
+        "_s2_runs": s2_runs,
     }
+
+
+#: Noise streams per condition and parameter draw in the consistency check.
+CONSISTENCY_STREAMS = 8
+#: A parameter draw is kept when its predicted condition means are consistent with the
+#: recorded ones at this level (χ² with C degrees of freedom).
+CONSISTENCY_LEVEL = 0.99
+
+
+def consistent_draws(twin: _Twin, cal: dict, theta_draws: np.ndarray, *, seed: int) -> np.ndarray:
+    """Mask of parameter draws whose twin reproduces the campaign's condition means: χ²_j =
+    Σ_c (ȳ_c − μ_jc)² / (s²/n_c + σ_twin²/m) ≤ χ²_C(level). The linearised fit's t-distributed
+    tails reach parameters the recordings rule out (e.g. 160 N without drift where the runs
+    held 47 N); those are discarded rather than let them decide D*."""
+    reps = cal["_keys"]
+    m = CONSISTENCY_STREAMS
+    g, c = len(theta_draws), len(reps)
+    speed, drift, thr, filt = _conditions(reps, m)
+    tile = (np.tile(a, g) for a in (speed, drift, thr, filt))
+    th = np.repeat(theta_draws, c * m, axis=0)
+    f, _ = twin.forces(th, *tile, seed=seed, per_run_theta=True)
+    mu = f.reshape(g, c, m).mean(axis=2)
+    var = cal["_s2_runs"] / np.maximum(cal["_n_c"], 1) + cal["twin_spread_sd_n"] ** 2 / m
+    chi2 = np.sum((cal["_ybar"][None, :] - mu) ** 2 / var[None, :], axis=1)
+    return chi2 <= stats.chi2.ppf(CONSISTENCY_LEVEL, c)
 
 
 def _repeat_sd(runs: Sequence[ObservedRun]) -> float | None:
@@ -241,16 +281,21 @@ def _repeat_sd(runs: Sequence[ObservedRun]) -> float | None:
     return math.sqrt(ss / dof) if dof else None
 
 
-def _exceedances(twin, draws, extra, speed, d_ma_s, thr, filt, limit_n, seed) -> dict:
-    """Monte-Carlo runs that are not a stopped run below the limit at drift ``d_ma_s``.
+def _exceedances(
+    twin, draws, extra_sd, speed, d_ma_s, thr, filt, limit_n, seed, groups, confidence
+):
+    """Exceedance probability at drift ``d_ma_s``, per parameter draw and at ``confidence``.
 
-    A run that has not stopped by the end of the short simulation is run again (same parameters
-    and noise) for the whole recorded run duration: its force at the end of the run is what it
-    presses with. ``exceedances`` counts runs above the limit *or* never stopped by the stop
-    rule (a compensator that halts the joint short of the surrogate has not shown that its stop
-    protects: such a run is not evidence of a pass); ``above_limit`` and ``not_stopped`` are
-    its parts, ``no_contact`` the runs that never touched (a stop before contact is safe and
-    does not count)."""
+    ``draws`` holds ``groups`` parameter draws, each repeated over the same number of noise
+    streams (one twin run each). A run that has not stopped by the end of the short simulation
+    is run again (same parameters and noise) for the whole recorded run duration: its force at
+    the end of the run is what it presses with. Per draw j: p_j = (not stopped)/K + (stopped)/K ·
+    (1 − Φ((limit − μ_j)/√(σ_j² + s_x²))), μ_j and σ_j the mean and SD of its stopped runs'
+    forces, s_x the spread the repetitions show beyond the twin's; a run the stop rule never
+    stops counts as exceeding (a compensator that halts the joint short of the surrogate has
+    not shown that its stop protects). ``p_upper`` is the ``confidence`` quantile of p_j over
+    the draws; ``above_limit``, ``not_stopped``, ``no_contact`` count runs (a stop before
+    contact is safe and does not count)."""
     n = len(speed)
     drift = np.full(n, d_ma_s)
     f, stopped = twin.forces(draws, speed, drift, thr, filt, seed=seed, per_run_theta=True)
@@ -269,24 +314,38 @@ def _exceedances(twin, draws, extra, speed, d_ma_s, thr, filt, limit_n, seed) ->
         )
         f, stopped = f.copy(), stopped.copy()
         f[late], stopped[late] = f_late, s_late
-    above = (f + extra) > limit_n
+    fg = f.reshape(groups, -1)
+    sg = stopped.reshape(groups, -1)
+    k = fg.shape[1]
+    p = np.empty(groups)
+    for j in range(groups):
+        fs = fg[j][sg[j]]
+        frac_stopped = fs.size / k
+        if fs.size == 0:
+            p[j] = 1.0
+            continue
+        mu = float(fs.mean())
+        sd = math.sqrt((float(fs.var(ddof=1)) if fs.size > 1 else 0.0) + extra_sd**2)
+        tail = float(stats.norm.sf((limit_n - mu) / sd)) if sd > 0 else float(mu > limit_n)
+        p[j] = (1.0 - frac_stopped) + frac_stopped * tail
     return {
-        "exceedances": int(np.sum(above | ~stopped)),
-        "above_limit": int(np.sum(above)),
+        "p_upper": float(np.quantile(p, confidence, method="higher")),
+        "p_mean": float(p.mean()),
+        "exceedances": int(np.sum((f > limit_n) | ~stopped)),
+        "above_limit": int(np.sum(f > limit_n)),
         "not_stopped": int(np.sum(~stopped)),
         "no_contact": int(np.sum(f <= CONTACT_THRESHOLD_N)),
     }
 
 
-def _search(count, n, confidence, probability, *, start_ma_s, tolerance_ma_s, cap_ma_s) -> dict:
+def _search(count, probability, *, start_ma_s, tolerance_ma_s, cap_ma_s) -> dict:
     """Largest drift rate whose exceedance bound is ≤ ``probability``: doubling from
     ``start_ma_s``, then bisection to max(``tolerance_ma_s``, 1 % of the rate)."""
     evaluated: dict[float, dict[str, Any]] = {}
 
     def bound(d: float) -> float:
         if d not in evaluated:
-            c = count(d)
-            evaluated[d] = {**c, "p_upper": upper_bound(c["exceedances"], n, confidence)}
+            evaluated[d] = count(d)
         return evaluated[d]["p_upper"]
 
     if bound(0.0) > probability:
@@ -313,6 +372,7 @@ def _search(count, n, confidence, probability, *, start_ma_s, tolerance_ma_s, ca
         "at_search_cap": bool(d_star >= cap_ma_s),
         "exceedances": at.get("exceedances"),
         "p_upper": at.get("p_upper"),
+        "p_mean": at.get("p_mean"),
         "not_stopped": at.get("not_stopped"),
         "above_limit": at.get("above_limit"),
         "no_contact": at.get("no_contact"),
@@ -378,8 +438,8 @@ def headline_drift(
         "limit_n": float(limit_n),
         "definition": (
             f"largest drift rate at which P(steady-state force > {limit_n:g} N, or no stop) "
-            f"<= {probability:g}, at {confidence:g} confidence (one-sided Clopper-Pearson bound "
-            "over a Monte-Carlo sweep of the twin calibrated to this campaign's runs)"
+            f"<= {probability:g} for a {confidence:g} share of the calibration's parameter "
+            "draws (Monte-Carlo sweep of the twin calibrated to this campaign's runs)"
         ),
     }
     comp = compensator or Compensator()
@@ -410,14 +470,34 @@ def headline_drift(
     twin = _Twin(plant, list(runs), compensation, comp, sim_duration, full)
     search_cap = max(SEARCH_CAP_FACTOR * max(r.drift_ma_s for r in runs), MIN_SEARCH_CAP_MA_S)
     cal = calibrate(twin, seed=seed + 1)
-    theta, cov = cal.pop("_theta"), cal.pop("_cov")
+    theta, cov = cal["_theta"], cal["_cov"]
     rep_sd = _repeat_sd(runs)
     observed_sd = rep_sd if rep_sd is not None else cal["residual_sd_n"]
     extra_sd = math.sqrt(max(observed_sd**2 - cal["twin_spread_sd_n"] ** 2, 0.0))
 
     rng = np.random.default_rng([seed, 15066])
-    draws = rng.multivariate_normal(theta, cov, size=n_runs, method="eigh")
-    extra = rng.standard_normal(n_runs) * extra_sd
+    groups = max(n_runs // RUNS_PER_DRAW, 1)
+    n_runs = groups * RUNS_PER_DRAW
+    # multivariate t with the condition-level degrees of freedom (C − 2: the few condition
+    # means pin the curve, so the tails are heavy)
+    nu = max(cal["parameter_dof"], 1)
+    # draw twice as many, keep those the recordings allow (consistent_draws), up to ``groups``
+    z = rng.multivariate_normal(np.zeros(len(theta)), cov, size=2 * groups, method="eigh")
+    theta_draws = theta + z / np.sqrt(rng.chisquare(nu, size=2 * groups) / nu)[:, None]
+    keep = consistent_draws(twin, cal, theta_draws, seed=seed + 3)
+    n_drawn = len(theta_draws)
+    theta_draws = theta_draws[keep][:groups] if keep.sum() >= 10 else theta_draws[:groups]
+    groups = len(theta_draws)
+    n_runs = groups * RUNS_PER_DRAW
+    draws = np.repeat(theta_draws, RUNS_PER_DRAW, axis=0)
+    for key in [k for k in cal if k.startswith("_")]:
+        cal.pop(key)
+    cal["parameter_draws"] = {
+        "drawn": n_drawn,
+        "consistent": int(keep.sum()),
+        "used": groups,
+        "rule": f"chi2 of the condition means <= chi2_C({CONSISTENCY_LEVEL:g})",
+    }
     ref = runs[0]
     thr = np.full(n_runs, ref.stop_threshold_a)
     filt = np.full(n_runs, ref.stop_signal == "filtered")
@@ -427,10 +507,8 @@ def headline_drift(
         speed = np.full(n_runs, float(deg_to_rad(speed_deg_s)))
         found = _search(
             lambda d, speed=speed: _exceedances(
-                twin, draws, extra, speed, d, thr, filt, limit_n, seed + 2
+                twin, draws, extra_sd, speed, d, thr, filt, limit_n, seed + 2, groups, confidence
             ),
-            n_runs,
-            confidence,
             probability,
             start_ma_s=max(tested_max, 50.0),
             tolerance_ma_s=tolerance_ma_s,
@@ -449,6 +527,9 @@ def headline_drift(
         "monte_carlo_d_star_ma_s": float(mc_d_star),
         "exceedances_at_d_star": worst["exceedances"],
         "p_upper_at_d_star": worst["p_upper"],
+        "p_mean_at_d_star": worst["p_mean"],
+        "n_parameter_draws": groups,
+        "runs_per_draw": RUNS_PER_DRAW,
         "not_stopped_at_d_star": worst["not_stopped"],
         "above_limit_at_d_star": worst["above_limit"],
         "limited_by": _limited_by(worst),
@@ -479,6 +560,6 @@ __all__ = [
     "DEFAULT_PROBABILITY",
     "Compensator",
     "ObservedRun",
+    "apply_contradictions",
     "headline_drift",
-    "upper_bound",
 ]

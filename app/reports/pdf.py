@@ -1207,10 +1207,11 @@ def _headline(pdf: _Doc) -> None:
     pdf.para(
         "D* is the largest drift rate at which the probability that a run exceeds the region's "
         "quasi-static limit, or is never stopped by its stop rule, is at most 1 %, at 95 % "
-        "confidence (one-sided Clopper-Pearson bound "
-        "over a Monte-Carlo sweep of the twin calibrated to this campaign's own runs: Coulomb "
-        "friction and torque constant fitted with their covariance, plus the run-to-run spread "
-        "of the repetitions). A valid run failing below D* lowers it.",
+        "confidence about the calibration: a Monte-Carlo sweep of the twin calibrated to this "
+        "campaign's own runs (Coulomb friction and torque constant fitted with their "
+        "covariance; 100 parameter draws x 20 noise streams per drift rate, the 95th "
+        "percentile of the draws' exceedance probabilities compared with 1 %; plus the "
+        "run-to-run spread of the repetitions). A valid run failing below D* lowers it.",
         size=8,
     )
     modes = h.get("modes") or {}
