@@ -26,7 +26,7 @@ from .analysis.allowable_drift import compute_allowable_drift, paper_style
 from .analysis.drift_probability import Compensator
 from .analysis.iso15066 import DEFAULT_REGION, get_region
 from .analysis.verdict import verdict
-from .assessment import headline, score_campaign
+from .assessment import campaign_summary, headline, run_rows, score_campaign
 from .campaigns import (
     EVALUATION_DRIFTS_MA_S,
     EVALUATION_SPEED_DEG_S,
@@ -329,8 +329,6 @@ class Replication:
     headline: dict = field(default_factory=dict)
 
     def _rows(self, phase: str, res: CampaignResult) -> list[dict]:
-        from .assessment import run_rows
-
         return run_rows(res, self.scored[phase]) if phase in self.scored else res.rows()
 
     def to_json(self) -> dict:
@@ -368,8 +366,6 @@ class Replication:
         }
 
     def _campaign_verdict(self) -> dict | None:
-        from .assessment import campaign_summary
-
         if "evaluation" not in self.scored:
             return None
         return campaign_summary(self.evaluation, self.scored["evaluation"])

@@ -52,6 +52,7 @@ from ..core.control import DriftObserver, PIDGains, VelocityPredictor
 from ..core.params import PlantParams
 from ..core.twin import Conditions, simulate
 from ..core.units import deg_to_rad
+from .uncertainty import pooled_repeatability
 from .validity import CONTACT_THRESHOLD_N
 
 DEFAULT_PROBABILITY = 0.01
@@ -268,17 +269,11 @@ def consistent_draws(twin: _Twin, cal: dict, theta_draws: np.ndarray, *, seed: i
 
 
 def _repeat_sd(runs: Sequence[ObservedRun]) -> float | None:
-    groups: dict[tuple, list[float]] = {}
+    """Pooled within-condition SD of the runs' forces (N), ``None`` with no repeat."""
+    groups: dict[tuple, list[tuple[float, None]]] = {}
     for r in runs:
-        groups.setdefault((r.speed_deg_s, r.drift_ma_s), []).append(r.force_n)
-    ss = 0.0
-    dof = 0
-    for g in groups.values():
-        if len(g) > 1:
-            a = np.asarray(g)
-            ss += float(np.sum((a - a.mean()) ** 2))
-            dof += len(g) - 1
-    return math.sqrt(ss / dof) if dof else None
+        groups.setdefault((r.speed_deg_s, r.drift_ma_s), []).append((r.force_n, None))
+    return pooled_repeatability(groups.values()).quasi_static_sd_n
 
 
 def _exceedances(

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from app.analysis.allowable_drift import compute_allowable_drift, paper_style
-from app.analysis.campaign_verdict import RunVerdictInput
 from app.analysis.campaign_verdict import campaign_verdict as _campaign_verdict
 from app.analysis.iso15066 import DEFAULT_REGION, LIMIT_TABLE, get_region
 from app.analysis.validity import verdict_view
+from app.jobs.campaigns import verdict_inputs
 from app.storage.records import Campaign, Run
 
 
@@ -111,16 +111,7 @@ def campaign_verdict(campaign: Campaign, runs: Sequence[Run]) -> dict[str, Any]:
     if stored:
         return {**stored, "stored": True}
     ev = [r for r in runs if r.conditions.get("phase") != "calibration"]
-    inputs = [
-        RunVerdictInput(
-            run_id=r.id,
-            condition=(r.speed_deg_s, r.drift_ma_s, r.compensation),
-            verdict=r.verdict,
-            metrics=r.metrics,
-            done=r.status == "done",
-        )
-        for r in ev
-    ]
+    inputs = verdict_inputs(ev)
     return {**_campaign_verdict(inputs), "stored": False}
 
 
