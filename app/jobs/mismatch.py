@@ -40,7 +40,6 @@ from app.storage import repository as repo
 from app.storage.records import Campaign, Run
 
 MISMATCH_KEY = "mismatch"
-STATUSES = ("queued", "running", "done", "failed")
 #: An analysis queued or running for longer than this (s) is considered lost (e.g. the worker
 #: died) and may be requested again.
 STALE_AFTER_S = 1800.0

@@ -65,7 +65,6 @@ CAMPAIGN_SECTIONS: tuple[str, ...] = (
     "9 Data integrity",
     "10 Sign-off",
 )
-RUN_SECTIONS = CAMPAIGN_SECTIONS
 #: The optional section printed (after the model card) when a mismatch analysis is stored.
 MISMATCH_SECTION = "Sim-vs-real mismatch"
 

@@ -390,16 +390,6 @@ def list_calibrations(
     return _page(session, stmt, calibration_record, limit=limit, offset=offset)
 
 
-def delete_calibration(session: Session, calibration_id: int) -> None:
-    """Delete one calibration."""
-
-    def work() -> None:
-        _get_row(session, CalibrationRow, calibration_id, "calibration")
-        session.execute(delete(CalibrationRow).where(CalibrationRow.id == calibration_id))
-
-    _write(session, work)
-
-
 # --- velocity models -------------------------------------------------------------------------
 
 
@@ -532,19 +522,6 @@ def list_campaigns(
     if status is not None:
         stmt = stmt.where(CampaignRow.status == status)
     return _page(session, stmt, campaign_record, limit=limit, offset=offset)
-
-
-def set_campaign_status(session: Session, campaign_id: int, status: str) -> Campaign:
-    """Set a campaign's free-text status (also bumps ``updated_at``)."""
-
-    def work() -> Campaign:
-        row = _get_row(session, CampaignRow, campaign_id, "campaign")
-        row.status = status
-        row.updated_at = time.time()
-        session.flush()
-        return campaign_record(row)
-
-    return _write(session, work)
 
 
 def count_runs_by_status(session: Session, campaign_id: int) -> dict[str, int]:
@@ -943,18 +920,6 @@ def list_series(session: Session, run_id: int) -> list[SeriesInfo]:
         .order_by(SeriesRow.channel)
     )
     return [SeriesInfo(**row._asdict()) for row in session.execute(stmt)]
-
-
-def delete_series(session: Session, run_id: int, channel: str) -> None:
-    """Delete one channel of a run."""
-
-    def work() -> None:
-        _series_row_for(session, run_id, channel)
-        session.execute(
-            delete(SeriesRow).where(SeriesRow.run_id == run_id, SeriesRow.channel == channel)
-        )
-
-    _write(session, work)
 
 
 # --- additions for the job queue and the web service (issue 4) ------------------------------

@@ -59,12 +59,6 @@ def rotation_vector(r: np.ndarray) -> np.ndarray:
     return w / (2.0 * math.sin(angle)) * angle
 
 
-def tcp_pose(q_rad: np.ndarray) -> np.ndarray:
-    """Flange pose ``[x, y, z, rx, ry, rz]`` (m, rad) in the base frame."""
-    t = joint_frames(q_rad)[-1]
-    return np.concatenate([t[:3, 3], rotation_vector(t[:3, :3])])
-
-
 def tcp_and_elbow(q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(flange pose 6-vector, flange rotation matrix 3×3, elbow position 3-vector) in m/rad.
 
