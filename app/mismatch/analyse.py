@@ -20,7 +20,11 @@
    be *refined* with a second exponential when that scores best (form misfit is not a new
    effect). A candidate whose gain the current model reaches on its own when restarted from
    the candidate's parameters (a better optimum, not new physics) is rejected and the model
-   is polished instead. Selection stops when no significant cell remains.
+   is polished instead, unless refitted from the polished optimum it still gains. Selection
+   stops when no significant cell remains. Then **backward elimination**
+   (:meth:`MismatchAnalyser._eliminate`): with ≥ 2 selected, the one whose removal costs
+   least is dropped when it costs ≤ ``delta_bic_threshold`` or the others leave no
+   significant cell without it (``eliminated`` in the JSON).
 4. **Verdict**: ``explained`` (≥ 1 effect), ``unexplained`` (significant residual, no effect
    accepted; ``located`` says where) or ``none``.
 """
@@ -53,7 +57,23 @@ from .fit import (
     identifiability,
 )
 from .locate import PHASE_NAMES, PHASES, Location, locate, run_phases
-from .replay import BASELINE_PARAMETERS, CHANNEL_UNITS, CHANNELS, RunData, run_data_from_bundle
+from .replay import (
+    BASELINE_PARAMETERS,
+    CHANNEL_UNITS,
+    CHANNELS,
+    RunData,
+    run_data_from_bundle,
+)
+
+#: ``screen_frozen`` (baseline parameters held at the current values while screening, still
+#: counted in the BIC): empty by default. Freezing the servo's three parameters (the costliest
+#: Jacobian columns) saved ≈ 30 % but let the held-out test reject a true contact damping.
+
+
+#: Iterations of the stop-latency candidate's second start (from the recorded braking) in a
+#: screen: it starts far from the current optimum (a baseline without the latency brakes
+#: slowly and bends the nuisance parameters) and is worse than it for the first few.
+ALT_START_NFEV = 30
 
 
 class MismatchAnalyser:
@@ -82,7 +102,11 @@ class MismatchAnalyser:
         min_cell_reduction: float = 0.15,
         preset: str = "auto",
         null_rms_ratio: float = 1.1,
+        backward: bool = True,
+        screen_frozen: Sequence[str] = (),
     ):
+        self.backward = backward
+        self.screen_frozen = tuple(screen_frozen)
         self.preset = preset
         self.null_rms_ratio = null_rms_ratio
         self.candidates = candidates
@@ -165,7 +189,9 @@ class MismatchAnalyser:
             for cid, is_ext in options:
                 effs = selected if is_ext else [*selected, cid]
                 ext = [*extended, cid] if is_ext else extended
-                fit_c = self._refit(current, effs, ext, cid, self.screen_nfev)
+                fit_c = self._refit(
+                    current, effs, ext, cid, self.screen_nfev, frozen=self.screen_frozen
+                )
                 scores.append({"id": cid, "extension": is_ext, "fit": fit_c, "effects": effs})
             for sc in scores:
                 sc["delta_bic"] = float(current.bic_ - sc["fit"].bic_)
@@ -211,10 +237,16 @@ class MismatchAnalyser:
                         effects=list(selected), extended=list(extended), max_nfev=self.refit_nfev
                     ).fit(self.runs_, self.noise_, init=sc["fit"].params_)
                     if alone.bic_ - sc["fit"].bic_ <= self.delta_bic_threshold:
-                        polished = alone if alone.bic_ < current.bic_ else None
-                        ok = False
-                        if polished is not None:
-                            break
+                        # the gain is real only if it persists from the polished optimum
+                        again = self._refit(alone, sc["effects"], extended, None, self.refit_nfev)
+                        if alone.bic_ - again.bic_ > self.delta_bic_threshold:
+                            sc["fit"] = again
+                            sc["delta_bic"] = float(current.bic_ - again.bic_)
+                        else:
+                            polished = alone if alone.bic_ < current.bic_ else None
+                            ok = False
+                            if polished is not None:
+                                break
                 if ok and _below_resolution(sc["id"], sc["fit"]):
                     ok = False  # a timing effect shorter than the streams resolve
                     sc["below_resolution"] = True
@@ -261,6 +293,9 @@ class MismatchAnalyser:
             current = best["fit"]
             first_gain = first_gain or best["delta_bic"]
             significant = self._locate(current).significant_cells(self.cell_threshold)
+        self.eliminated_: list[dict] = []
+        if self.backward and len(selected) >= 2:
+            current, selected, extended = self._eliminate(current, selected, extended)
         self.effects_ = selected
         self.extended_ = extended
         self.final_fit_ = current
@@ -274,6 +309,30 @@ class MismatchAnalyser:
             self.verdict_ = "none"
         self.seconds_ = time.perf_counter() - t_start
         return self
+
+    def _eliminate(self, current: TwinFit, selected: list[str], extended: list[str]):
+        """Backward elimination after the greedy forward pass: refit without each selected
+        effect; drop the one whose removal costs least when it costs ≤ ``delta_bic_threshold``
+        or leaves no significant cell (the others explain the located residual without it: a
+        first pick that only stood in for two effects together). Repeats while ≥ 2 remain."""
+        while len(selected) >= 2:
+            best = None
+            for cid in selected:
+                rest = [c for c in selected if c != cid]
+                ext = [c for c in extended if c != cid]
+                f = self._twin_fit(effects=rest, extended=ext, max_nfev=self.refit_nfev).fit(
+                    self.runs_, self.noise_, init=current.params_
+                )
+                loss = float(f.bic_ - current.bic_)
+                clean = not self._locate(f).significant_cells(self.cell_threshold)
+                if (loss <= self.delta_bic_threshold or clean) and (best is None or loss < best[1]):
+                    best = (cid, loss, f, rest, ext)
+            if best is None:
+                break
+            cid, loss, current, selected, extended = best
+            self._accepted.pop(cid, None)
+            self.eliminated_.append({"id": cid, "bic_loss": loss})
+        return current, selected, extended
 
     # ----------------------------------------------------------------------------------------
     def _twin_fit(self, **kw) -> TwinFit:
@@ -290,6 +349,7 @@ class MismatchAnalyser:
         extended: Sequence[str],
         new: str | None,
         nfev: int,
+        frozen: Sequence[str] = (),
     ) -> TwinFit:
         """Fit ``effects`` from ``current``'s parameters; ``new`` (the added candidate or
         refined effect) gets its own starting values (two time-constant starts where it has
@@ -306,13 +366,29 @@ class MismatchAnalyser:
             if key is not None:
                 starts = [{**init, key: 3.0}, {**init, key: 0.4}]
             if new == "stop_latency":
-                # the delay trades off against a_stop: also start from a typical brake
-                starts = [init, {**init, "stop_latency.delay_s": 0.08, "stop_decel_rad_s2": 2.0}]
+                # the delay trades off against a_stop (a baseline without it brakes slowly and
+                # bends the nuisance parameters): also start from the recorded velocity's own
+                # delay and ramp, with the position nuisances back at 0
+                delays, a_stop = stop_latency_guess(self.runs_)
+                n = len(self.runs_)
+                starts = [
+                    init,
+                    {
+                        **init,
+                        "stop_latency.delay_s": delays,
+                        "stop_decel_rad_s2": a_stop,
+                        "encoder_offset_rad": [0.0] * n,
+                        "start_angle_offset_rad": [0.0] * n,
+                        "position_lag_s": 0.0,
+                    },
+                ]
         best = None
-        for st in starts:
-            f = self._twin_fit(effects=list(effects), extended=list(extended), max_nfev=nfev).fit(
-                self.runs_, self.noise_, init=st
-            )
+        for k, st in enumerate(starts):
+            # the re-braked start moves far from the current optimum: give it time to settle
+            n_k = max(nfev, ALT_START_NFEV) if (new == "stop_latency" and k == 1) else nfev
+            f = self._twin_fit(
+                effects=list(effects), extended=list(extended), max_nfev=n_k, frozen=frozen
+            ).fit(self.runs_, self.noise_, init=st)
             if best is None or f.cost_ < best.cost_:
                 best = f
         assert best is not None
@@ -354,10 +430,19 @@ class MismatchAnalyser:
     ) -> list[TwinFit]:
         out = []
         for train, _ in folds:
+            # per-run values (lists over every run) start from the training runs' own
+            init = {
+                k: (
+                    [v[i] for i in train]
+                    if isinstance(v, list) and len(v) == len(self.runs_)
+                    else v
+                )
+                for k, v in start.params_.items()
+            }
             out.append(
                 self._twin_fit(
                     effects=list(effects), extended=list(extended), max_nfev=self.refit_nfev
-                ).fit([self.runs_[i] for i in train], self.noise_, init=start.params_)
+                ).fit([self.runs_[i] for i in train], self.noise_, init=init)
             )
         return out
 
@@ -454,6 +539,7 @@ class MismatchAnalyser:
             "phase_names": dict(PHASE_NAMES),
             "rounds": self.rounds_,
             "refinements": self.refinements_,
+            "eliminated": self.eliminated_,
             "noise_ar1": dict(self.phi_),
             "thresholds": {
                 "cell_z": self.cell_threshold,
@@ -529,6 +615,31 @@ def _effect_for(cid, params, per_run, base, runs):
             lever_arm_m=runs[0].lever_arm_m,
         )
     return make_effect(cid, **kw)
+
+
+def stop_latency_guess(runs: Sequence[RunData]) -> tuple[list[float], float]:
+    """Per-run delay (s) from the stop command until the recorded velocity starts to fall
+    (below 95 % of its value at the command), and the median braking deceleration (rad/s²)
+    from the fall's slope between 90 % and 10 % of that speed."""
+    delays, decels = [], []
+    for run in runs:
+        if run.stop_time_s is None:
+            delays.append(0.0)
+            continue
+        after = run.t_s >= run.stop_time_s
+        t, v = run.t_s[after], run.qd_rad_s[after]
+        if t.size < 3 or v[0] <= 1e-6:
+            delays.append(0.0)
+            continue
+        v0 = v[0]
+        i95 = np.flatnonzero(v < 0.95 * v0)
+        i90 = np.flatnonzero(v < 0.9 * v0)
+        i10 = np.flatnonzero(v < 0.1 * v0)
+        delays.append(float(np.clip(t[i95[0]] - t[0], 0.0, 0.4)) if i95.size else 0.0)
+        if i90.size and i10.size and t[i10[0]] > t[i90[0]]:
+            decels.append(0.8 * v0 / (t[i10[0]] - t[i90[0]]))
+    a_stop = float(np.clip(np.median(decels), 0.2, 25.0)) if decels else 2.0
+    return delays, a_stop
 
 
 def ripple_guess(runs, residuals, base, phases) -> tuple[float, float, float]:

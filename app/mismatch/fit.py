@@ -14,7 +14,9 @@ What a recording does not state is fitted as **nuisance parameters** with physic
 (:data:`~app.mismatch.replay.NUISANCE_PARAMETERS`): the velocity servo's lag and acceleration
 limit (unless run.json states them), the clock offset of the sensor stream, a per-run encoder
 zero offset (with a Gaussian prior at 0: their mean trades off against the contact angle), a
-per-run start angle (the first recorded sample is noisy, and discretisations differ). The
+per-run start angle (the first recorded sample is noisy, and discretisations differ), the
+position channel's sampling lag (a continuous-time robot's q lags the replay's semi-implicit
+Euler by ≈ dt/2 of motion). The
 current reading's scale is not a separate parameter: it enters only as k_t / scale, so the
 fitted k_t is the effective one (:func:`identifiability` says so).
 
@@ -83,9 +85,15 @@ ENCODER_OFFSET_PRIOR_SD_RAD = 1e-3
 #: sample's encoder noise and a simulator's or controller's own time discretisation (a
 #: continuous-time servo runs ≈ v·dt/2 behind a semi-implicit Euler one) shift q by ≪ 1e-3.
 START_ANGLE_BOUND_RAD = 1e-3
+#: Bound of the position channel's sampling lag behind the replay's q (s): the twin's
+#: semi-implicit Euler leads a continuous-time robot by ≈ dt/2 = 0.5 ms of motion; a
+#: controller may also sample position and current at different instants of its cycle.
+POSITION_LAG_BOUND_S = 0.002
 
 
-#: Fitter-side parameters of each candidate (bounds wider than the physical ranges).
+#: Fitter-side parameters of each candidate (bounds wider than the physical ranges). Starts
+#: at a small typical amplitude: from its null (amplitude 0) every candidate can only improve,
+#: and on a clean single-relaxation case two extra effects then passed (tried and reverted).
 EFFECT_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
     "tissue_relaxation": (
         ParamSpec("g1", "1", 0.0, 0.95, 0.1),
@@ -239,6 +247,7 @@ def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[Pa
             per_run=True,
         )
     )
+    out.append(ParamSpec("position_lag_s", "s", -POSITION_LAG_BOUND_S, POSITION_LAG_BOUND_S, 0.0))
     return out
 
 
@@ -391,36 +400,70 @@ class _Problem:
             (base if eid is None else eff[eid])[name] = arr
         return base, [EffectTerm(eid, eff[eid]) for eid in self.effects]
 
-    def predict(self, values: np.ndarray) -> list[dict[str, np.ndarray]]:
+    def predict(self, values: np.ndarray, only: Sequence[int] | None = None):
         base, terms = self.unpack(values)
-        return replay(self.runs, base, terms, cache=self.cache)
+        return replay(self.runs, base, terms, cache=self.cache, only=only)
 
-    def residual_blocks(self, values: np.ndarray) -> list[dict[str, np.ndarray]]:
-        """Per run, per channel: (data − model) in channel units.
+    def residual_blocks(
+        self, values: np.ndarray, only: Sequence[int] | None = None
+    ) -> list[dict[str, np.ndarray]]:
+        """Per run (or the runs ``only`` lists), per channel: (data − model) in channel units.
 
         The sensor's unloaded baseline of each run is profiled out (its least-squares value
         is the mean sensor residual): the early-sample estimate alone leaves offsets of
         ~0.1 σ that the hold's thousands of samples would flag.
         """
-        pred = self.predict(values)
+        idx = range(len(self.runs)) if only is None else only
+        pred = self.predict(values, only)
         out = []
-        for run, p in zip(self.runs, pred, strict=True):
-            res = {ch: run.observed()[ch] - p[ch] for ch in CHANNELS}
+        for i, p in zip(idx, pred, strict=True):
+            obs = self.runs[i].observed()
+            res = {ch: obs[ch] - p[ch] for ch in CHANNELS}
             res["sensor"] = res["sensor"] - np.mean(res["sensor"])
             out.append(res)
         return out
 
-    def residuals(self, z: np.ndarray) -> np.ndarray:
-        values = self.to_values(z)
-        parts = []
-        for res in self.residual_blocks(values):
-            for ch in CHANNELS:
-                parts.append(res[ch] / self.noise[ch])
+    def _run_vectors(self, values: np.ndarray, only: Sequence[int] | None = None):
+        """Normalised residual vector of each run (or of the runs ``only`` lists)."""
+        return [
+            np.concatenate([res[ch] / self.noise[ch] for ch in CHANNELS])
+            for res in self.residual_blocks(values, only)
+        ]
+
+    def _tail(self, values: np.ndarray) -> np.ndarray:
+        """The prior rows: the sensor-gain prior, then each parameter prior."""
         base, _ = self.unpack(values)
         g0, sd = self.gain_prior
-        parts.append(np.array([(base["sensor_gain_counts_per_n"] - g0) / sd]))
-        parts.append(self.prior_residuals(values))
-        return np.concatenate(parts)
+        gain = np.array([(base["sensor_gain_counts_per_n"] - g0) / sd])
+        return np.concatenate([gain, self.prior_residuals(values)])
+
+    def residuals(self, z: np.ndarray) -> np.ndarray:
+        values = self.to_values(z)
+        return np.concatenate([*self._run_vectors(values), self._tail(values)])
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """Forward-difference Jacobian of :meth:`residuals` (scipy's 2-point steps) that uses
+        the problem's structure: a per-run parameter's column replays only its own run, and
+        the replay cache keeps every stage the parameter does not change."""
+        values = self.to_values(z)
+        r0 = self._run_vectors(values)
+        tail0 = self._tail(values)
+        offsets = np.concatenate(([0], np.cumsum([r.size for r in r0])))
+        _, hi = self.bounds()
+        jac = np.zeros((int(offsets[-1]) + tail0.size, z.size), order="F")
+        step0 = np.sqrt(np.finfo(float).eps)
+        for j, (_, _, i) in enumerate(self.entries):
+            h = step0 * max(1.0, abs(float(z[j])))
+            if z[j] + h > hi[j]:
+                h = -h
+            zp = z.copy()
+            zp[j] += h
+            vp = self.to_values(zp)
+            idx = list(range(len(self.runs))) if i is None else [i]
+            for k, rk in zip(idx, self._run_vectors(vp, idx), strict=True):
+                jac[offsets[k] : offsets[k + 1], j] = (rk - r0[k]) / h
+            jac[offsets[-1] :, j] = (self._tail(vp) - tail0) / h
+        return jac
 
     def prior_residuals(self, values: np.ndarray) -> np.ndarray:
         """(value − mean)/SD of every parameter that has a Gaussian prior."""
@@ -457,7 +500,9 @@ class TwinFit:
         f_scale: float = 3.0,
         max_nfev: int = 60,
         gain_prior_rel_sd: float = 0.02,
+        frozen: Sequence[str] = (),
     ):
+        self.frozen = frozen
         self.effects = effects
         self.preset = preset
         self.extended = extended
@@ -479,6 +524,7 @@ class TwinFit:
         specs, fixed = baseline_specs(runs, noise, self.preset)
         if base_specs is not None:
             specs = list(base_specs)
+        specs, n_frozen, frozen_prior = self._freeze(specs, fixed, init or {}, len(runs))
         gain0 = float(np.median([r.sensor_gain_cal_counts_per_n for r in runs]))
         prob = _Problem(
             runs,
@@ -495,6 +541,7 @@ class TwinFit:
         sol = least_squares(
             prob.residuals,
             z0,
+            jac=lambda z: prob.jacobian(z),
             bounds=(lo, hi),
             loss=self.loss,
             f_scale=self.f_scale,
@@ -506,22 +553,46 @@ class TwinFit:
         self.problem_ = prob
         self.success_ = bool(sol.success)
         self.nfev_ = int(sol.nfev)
-        self.cost_ = float(sol.cost)
-        self.chi2_ = float(np.sum(sol.fun**2))
+        self.cost_ = float(sol.cost) + frozen_prior
+        self.chi2_ = float(np.sum(sol.fun**2)) + 2.0 * frozen_prior
         self.n_obs_ = int(sol.fun.size - 1 - prob.prior_residuals(values).size)
-        self.n_params_ = int(values.size)
+        self.n_params_ = int(values.size) + n_frozen
         self.bic_ = 2.0 * self.cost_ + self.n_params_ * np.log(self.n_obs_)
         self.values_ = values
         self.names_ = prob.names()
         self.params_, self.uncertainty_ = self._tables(prob, sol, values)
         for k, v in prob.fixed.items():
-            self.params_.setdefault(k, v)
+            self.params_.setdefault(k, v.tolist() if isinstance(v, np.ndarray) else v)
             self.uncertainty_.setdefault(k, 0.0)
         self.fixed_ = dict(prob.fixed)
         self.base_, self.terms_ = prob.unpack(values)
         self.prediction_ = prob.predict(values)
         self.residuals_ = prob.residual_blocks(values)
         return self
+
+    def _freeze(self, specs, fixed: dict, init: Mapping, n_runs: int):
+        """Move the ``frozen`` baseline parameters to ``fixed`` at their ``init`` values:
+        (free specs, number of frozen entries, ½Σ of their prior residuals²). They still
+        count in the BIC's parameter number, and their priors in the cost, so a fit with
+        them frozen compares with the full fit of the same model."""
+        if not self.frozen:
+            return list(specs), 0, 0.0
+        keep, n_frozen, prior = [], 0, 0.0
+        for s in specs:
+            if s.name not in self.frozen:
+                keep.append(s)
+                continue
+            v = init.get(s.name, s.init)
+            if s.per_run:
+                v = np.broadcast_to(np.asarray(v, float), (n_runs,)).copy()
+                n_frozen += n_runs
+            else:
+                v = float(np.asarray(v, float).mean())
+                n_frozen += 1
+            fixed[s.name] = v
+            if s.prior is not None:
+                prior += 0.5 * float(np.sum(((np.asarray(v) - s.prior[0]) / s.prior[1]) ** 2))
+        return keep, n_frozen, prior
 
     def _start(self, prob: _Problem, init: Mapping) -> np.ndarray:
         x0 = []

@@ -242,6 +242,31 @@ def kinematics(
     ``servo_prefilter_s`` (τ₁ ≥ 0): a first lag on the command before the twin's servo (a
     second-order servo; 0 is the twin's).
     """
+    qd = velocity_profile(
+        run,
+        stop_decel_rad_s2=stop_decel_rad_s2,
+        stop_delay_s=stop_delay_s,
+        servo_time_constant_s=servo_time_constant_s,
+        servo_accel_limit_rad_s2=servo_accel_limit_rad_s2,
+        servo_prefilter_s=servo_prefilter_s,
+    )
+    return _integrate(qd, float(run.q_rad[0]) if q0_rad is None else q0_rad)
+
+
+def velocity_profile(
+    run: RunData,
+    *,
+    stop_decel_rad_s2: float,
+    stop_delay_s: float = 0.0,
+    servo_time_constant_s: float | None = None,
+    servo_accel_limit_rad_s2: float | None = None,
+    servo_prefilter_s: float = 0.0,
+    cache: dict | None = None,
+    cache_key=None,
+) -> np.ndarray:
+    """q̇ at physics steps 0..n of ``run`` (n + 1 values; see :func:`kinematics`). With a
+    ``cache``, the servo's part before braking is kept by (``cache_key``, braking step, servo
+    parameters): a change of the stop deceleration alone recomputes only the braking ramp."""
     servo_time_constant_s, servo_accel_limit_rad_s2 = _servo_defaults(
         servo_time_constant_s, servo_accel_limit_rad_s2
     )
@@ -249,12 +274,18 @@ def kinematics(
     frac = stop_delay_s / PHYSICS_DT_S
     lo = int(np.floor(frac + 1e-9))
     w = frac - lo
-    qd = _qd_profile(run, lo, stop_decel_rad_s2, *servo)
+    qd = _qd_profile(run, lo, stop_decel_rad_s2, *servo, cache=cache, cache_key=cache_key)
     if w > 1e-9 and run.stop_time_s is not None:
-        qd_hi = _qd_profile(run, lo + 1, stop_decel_rad_s2, *servo)
+        qd_hi = _qd_profile(
+            run, lo + 1, stop_decel_rad_s2, *servo, cache=cache, cache_key=cache_key
+        )
         qd = (1.0 - w) * qd + w * qd_hi
+    return qd
+
+
+def _integrate(qd: np.ndarray, q0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, q̇, q̈ used) from the q̇ profile at steps 0..n (semi-implicit Euler from q0)."""
     dt = PHYSICS_DT_S
-    q0 = float(run.q_rad[0]) if q0_rad is None else q0_rad
     q = q0 + dt * np.concatenate(([0.0], np.cumsum(qd[1:-1])))
     qdd_next = np.diff(qd) / dt
     qdd_used = np.concatenate(([0.0], qdd_next[:-1]))
@@ -321,15 +352,32 @@ def _commanded_prefiltered(
 
 
 def _qd_profile(
-    run: RunData, delay_steps: int, a_stop: float, tau: float, accel: float, tau1: float = 0.0
+    run: RunData,
+    delay_steps: int,
+    a_stop: float,
+    tau: float,
+    accel: float,
+    tau1: float = 0.0,
+    *,
+    cache: dict | None = None,
+    cache_key=None,
 ):
     n = run.n_steps
     dt = PHYSICS_DT_S
     if run.stop_time_s is None or run.stop_time_s / dt >= n:
-        return _commanded(run, n, tau, accel, dt, tau1)
+        return _cached(
+            cache,
+            ("servo", cache_key, n, tau, accel, tau1),
+            lambda: _commanded(run, n, tau, accel, dt, tau1),
+        )
     ks = int(np.rint(run.stop_time_s / dt))
     kb = min(ks + delay_steps, n)
-    p1 = _commanded(run, kb, tau, accel, dt, tau1)  # the last command holds until braking
+    # the last command holds until braking
+    p1 = _cached(
+        cache,
+        ("servo", cache_key, kb, tau, accel, tau1),
+        lambda: _commanded(run, kb, tau, accel, dt, tau1),
+    )
     qd_b = p1[-1]
     j = np.arange(n - kb + 1, dtype=float)
     p3 = (
@@ -368,6 +416,11 @@ BASELINE_PARAMETERS: Mapping[str, tuple[str, str]] = {
         "rad",
         "per-run start angle minus the first recorded sample (nuisance, one per run)",
     ),
+    "position_lag_s": (
+        "s",
+        "recorded position sampled this much before the replay's q (nuisance): q − lag·q̇; "
+        "a continuous-time robot's position lags the twin's semi-implicit Euler by ≈ dt/2",
+    ),
 }
 
 #: The nuisance parameters among :data:`BASELINE_PARAMETERS`.
@@ -378,6 +431,7 @@ NUISANCE_PARAMETERS: tuple[str, ...] = (
     "clock_offset_s",
     "encoder_offset_rad",
     "start_angle_offset_rad",
+    "position_lag_s",
 )
 
 #: Values of the baseline parameters a replay falls back on when ``base`` omits them (the
@@ -388,6 +442,7 @@ BASELINE_DEFAULTS: Mapping[str, float] = {
     "clock_offset_s": 0.0,
     "encoder_offset_rad": 0.0,
     "start_angle_offset_rad": 0.0,
+    "position_lag_s": 0.0,
 }
 
 
@@ -410,8 +465,10 @@ def replay(
     servo_time_constant_s: float | None = None,
     servo_accel_limit_rad_s2: float | None = None,
     cache: dict | None = None,
+    only: Sequence[int] | None = None,
 ) -> list[dict[str, np.ndarray]]:
-    """Noise-free model channels for every run (see the module docstring).
+    """Noise-free model channels for every run (see the module docstring); with ``only``
+    (run indices) for those runs alone, in that order.
 
     The servo's time constant and acceleration limit come from ``base`` (fitted nuisance
     parameters) or the keywords, else the twin's defaults. ``cache`` (optional dict) keeps
@@ -429,16 +486,18 @@ def replay(
     )
     eff = {e.effect_id: e.params for e in effects}
     out = []
-    for i, run in enumerate(runs):
+    for i in range(len(runs)) if only is None else only:
         out.append(
-            _replay_run(i, run, base, eff, servo_time_constant_s, servo_accel_limit_rad_s2, cache)
+            _replay_run(
+                i, runs[i], base, eff, servo_time_constant_s, servo_accel_limit_rad_s2, cache
+            )
         )
     return out
 
 
 #: Entries a replay cache keeps (least recently used dropped first): 16 stages per 4-run
 #: parameter vector, so a finite-difference Jacobian's columns reuse the base point's stages.
-CACHE_SIZE = 512
+CACHE_SIZE = 1024
 
 
 def _cached(cache, key, fn):
@@ -465,20 +524,23 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     delay = _per_run(eff["stop_latency"]["delay_s"], i) if "stop_latency" in eff else 0.0
     tau1 = float(base["servo_prefilter_s"])
     q0 = float(run.q_rad[0]) + _per_run(base["start_angle_offset_rad"], i)
-    kin_key = ("kin", i, a_stop, delay, tau_v, accel, tau1, q0)
-    q, qd, qdd = _cached(
+    qd_key = ("qd", i, a_stop, delay, tau_v, accel, tau1)
+    qd_full = _cached(
         cache,
-        kin_key,
-        lambda: kinematics(
+        qd_key,
+        lambda: velocity_profile(
             run,
             stop_decel_rad_s2=a_stop,
             stop_delay_s=delay,
             servo_time_constant_s=tau_v,
             servo_accel_limit_rad_s2=accel,
             servo_prefilter_s=tau1,
-            q0_rad=q0,
+            cache=cache,
+            cache_key=i,
         ),
     )
+    kin_key = ("kin", qd_key, q0)
+    q, qd, qdd = _cached(cache, kin_key, lambda: _integrate(qd_full, q0))
     contact = tuple(
         (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
         for eid in CONTACT_ORDER
@@ -526,9 +588,10 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     s_key = ("sensor", f_key, base["clock_offset_s"], sensor_terms)
     f_s = _cached(cache, s_key, lambda: _sensor_side(run, force, base["clock_offset_s"], eff))
     counts = base["sensor_gain_counts_per_n"] * f_s
+    lag = base["position_lag_s"]
     return {
         "current": current,
-        "position": q_r,
+        "position": q_r - lag * qd_r if lag else q_r,
         "velocity": qd_r,
         "sensor": counts,
         "force_n": force[run.sensor_k],
