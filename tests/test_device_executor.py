@@ -4,6 +4,7 @@ stored with their data."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import threading
 import time
@@ -19,6 +20,8 @@ from app.devices.config import FakeURRobotConfig, FDC2214SerialConfig, URRobotCo
 from app.devices.stored_config import DeviceConfigError, robot_device, sensor_config
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
+from app.jobs.device_executor import DeviceExecutor, open_device_cell
+from app.jobs.executors import default_executors
 from app.jobs.system import JobSystem, make_job_system
 from app.settings import get_settings
 from app.storage import repository as repo
@@ -185,17 +188,24 @@ def test_a_fail_safe_stop_is_stored_with_its_reason_and_data_and_an_invalid_verd
 
 
 def test_operator_stop_while_running_keeps_the_data(factory) -> None:
-    system = make_job_system(MemoryHuey(immediate=True), factory)
+    cell_open = threading.Event()
+
+    @contextlib.contextmanager
+    def open_cell(*args):
+        with open_device_cell(*args) as pair:
+            cell_open.set()
+            yield pair
+
+    # the press waits for the open cell, not a wall-clock guess: on a loaded machine starting
+    # the fake controller's process takes longer than the approach's first second
+    cell = DeviceExecutor(open_cell=open_cell)
+    executors = {**default_executors(), "ur": cell, "fake-ur": cell}
+    system = make_job_system(MemoryHuey(immediate=True), factory, executors=executors)
     cid = _campaign(factory, system, {"model": "cb3"}, (0.0,))
     (queued,) = _runs(factory, cid)
 
     def press_stop() -> None:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            with factory() as s:
-                if repo.get_run(s, queued.id).status == "running":
-                    break
-            time.sleep(0.05)
+        cell_open.wait(60)
         time.sleep(1.0)  # into the approach
         cj.cancel_run(system, queued.id)
 

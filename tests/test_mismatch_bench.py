@@ -53,3 +53,19 @@ def test_benchmark_subset_scores(bench):
     # one pair case is no score: the benchmark's is in README / benchmarks/results)
     assert sum(map(sum, s["confusion"]["counts"])) == 2
     assert s["median_param_rel_error"] <= 0.25
+
+
+def test_benchmark_labels_each_effect_with_its_signature(bench):
+    out, s = bench
+    labels = json.loads((out / "labels" / "labels.json").read_text())
+    effects = [e for lab in labels for e in lab["effects"]]
+    assert len(effects) == 3  # the single and the pair
+    for e in effects:
+        by_ch = e["signature_snr_by_channel"]
+        assert set(by_ch) == {"current", "position", "velocity", "sensor"}
+        assert e["signature_snr"] == pytest.approx(sum(v * v for v in by_ch.values()) ** 0.5)
+        assert e["signature_snr"] > 0
+    det = s["detectable"]
+    assert det["threshold_snr"] == 10.0 and det["effects_total"] == 3
+    n_det = sum(all(e["signature_snr"] >= 10.0 for e in lab["effects"]) for lab in labels)
+    assert det["n_cases"] == n_det >= 1  # the null case is always detectable

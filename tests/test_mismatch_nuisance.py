@@ -1,5 +1,7 @@
 """Mismatch analysis fits what a recording does not state: servo, clock offset, encoder offsets,
-friction form (preset); a replay with them equals the twin; unstated-servo cases say none."""
+friction form (preset); a replay with them equals the twin; unstated-servo cases say none.
+Selection mechanics: backward elimination, the position channel's sampling lag, frozen
+parameters still counted in the BIC."""
 
 from __future__ import annotations
 
@@ -137,3 +139,64 @@ def test_a_servo_stated_in_run_json_is_known_not_fitted():
     f = TwinFit(max_nfev=5).fit(runs, data_noise(runs))
     assert f.fixed_["servo_time_constant_s"] == 0.09
     assert "servo_time_constant_s" not in f.names_
+
+
+def test_backward_elimination_drops_an_effect_the_others_do_not_need(unstated):
+    runs, a = unstated
+    assert a.verdict_ == "none"
+    two = ["current_offset_drift", "stream_latency"]
+    fit = TwinFit(effects=two, preset=a.preset_, max_nfev=30).fit(
+        runs, a.noise_, init=a.baseline_fit_.params_
+    )
+    current, selected, _ = a._eliminate(fit, list(two), [])
+    assert len(selected) == 1 and selected[0] in two
+    (dropped,) = a.eliminated_
+    assert dropped["id"] in two and dropped["id"] != selected[0]
+    assert dropped["bic_loss"] <= a.delta_bic_threshold
+    assert current.effects == selected
+
+
+def test_the_position_channels_sampling_lag_is_fitted():
+    """A continuous-time robot's position lags the twin's semi-implicit Euler by ≈ dt/2."""
+    runs = _runs(seed=22, clock=0.0)
+    lag = 5e-4
+    for r in runs:
+        r.q_rad = r.q_rad - lag * r.qd_rad_s
+    noise = data_noise(runs)
+    free = TwinFit(loss="linear", max_nfev=60).fit(runs, noise, init=BASE)
+    assert free.params_["position_lag_s"] == pytest.approx(lag, abs=1e-4)
+    fixed = TwinFit(loss="linear", max_nfev=60, frozen=("position_lag_s",)).fit(
+        runs, noise, init={**BASE, "position_lag_s": 0.0}
+    )
+    assert fixed.fixed_["position_lag_s"] == 0.0
+
+    def position_rms(f):
+        return float(np.sqrt(np.mean(np.concatenate([r["position"] for r in f.residuals_]) ** 2)))
+
+    assert position_rms(fixed) > 2.0 * position_rms(free)
+    assert fixed.chi2_ > free.chi2_
+    # frozen parameters still count in the BIC, so the two compare as the same model
+    assert fixed.n_params_ == free.n_params_
+
+
+def test_the_motion_lead_shifts_the_replayed_motion_in_time():
+    runs = _runs(seed=23, clock=0.0)
+    base = {**BASE, "position_lag_s": 0.0}
+    now = replay(runs, base)
+    # a command latency of two robot cycles (20 ms): the same motion two samples later
+    late = replay(runs, {**base, "motion_lead_s": -0.02})
+    for run, p0, p1 in zip(runs, now, late, strict=True):
+        before = run.t_s < 1.0  # the approach, long before the stop command
+        k = np.flatnonzero(before)[2:]
+        assert np.allclose(p1["velocity"][k], p0["velocity"][k - 2], atol=1e-12)
+        assert np.allclose(p1["current"][k], p0["current"][k - 2], atol=1e-9)
+        assert np.all(p1["velocity"][:2] == 0.0)
+    # a continuous-time robot's reading at t = 0 already sees the start acceleration, which
+    # the twin's current shows one 1 ms step later: a lead of one step brings it in (the joint
+    # is still at rest there: no friction yet)
+    lead = replay(runs, {**base, "motion_lead_s": 1e-3})
+    qdd0 = min(SERVO["servo_accel_limit_rad_s2"], float(deg_to_rad(SPEEDS[0])) / SERVO[
+        "servo_time_constant_s"
+    ])  # fmt: skip
+    spike = BASE["inertia_kg_m2"] * qdd0 / BASE["torque_constant_nm_per_a"]  # J·q̈/k_t (A)
+    assert lead[0]["current"][0] - now[0]["current"][0] == pytest.approx(spike, rel=0.05)

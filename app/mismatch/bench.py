@@ -42,6 +42,7 @@ from ..core.geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_
 from ..core.params import PlantParams
 from ..core.units import deg_to_rad
 from .replay import CONTACT_ORDER
+from .signature import DETECTABLE_SNR, case_detectable, noise_sigmas, signature_snr
 
 KINDS = ("null", "single", "pair")
 
@@ -209,12 +210,15 @@ def generate(
     alt_fraction: float = 0.5,
     simulators: Sequence[str] = SIMULATORS,
     vary_all: bool = True,
+    signatures: bool = True,
 ) -> list[dict]:
     """Write ``n_cases`` cases under ``out/cases`` and their labels to ``out/labels``.
 
     ``simulators``: the twin (``twin``) and/or the independent continuous-time simulator
     (``ivp``, :mod:`app.mismatch.ivp_sim`), alternating in blocks (:func:`case_simulator`).
     A draw whose runs stop before touching the surrogate is drawn again (a lab repeats it).
+    ``signatures``: label each concealed effect with its signature SNR
+    (:mod:`app.mismatch.signature`; one more simulation of the case per effect).
     """
     labels = []
     for i in range(n_cases):
@@ -223,13 +227,15 @@ def generate(
         for attempt in range(MAX_REDRAWS):
             rng = np.random.default_rng([seed, i] if attempt == 0 else [seed, i, attempt])
             if sim == "ivp":
-                bundles, label = _ivp_case(rng, i, kind, seed * 100_003 + i)
+                bundles, label, resim, sigma = _ivp_case(rng, i, kind, seed * 100_003 + i)
             else:
-                bundles, label = _twin_case(
+                bundles, label, resim, sigma = _twin_case(
                     rng, i, kind, seed * 100_003 + i, alt_fraction, vary_all
                 )
             if all(_touched_before_stop(b) for b in bundles):
                 break
+        if signatures:
+            _label_signatures(label, bundles, resim, sigma)
         name = f"case_{i:04d}"
         write_case(bundles, out / "cases" / name, overwrite=True)
         labels.append({"case": name, "simulator": sim, "redraws": attempt, **label})
@@ -251,11 +257,33 @@ def _touched_before_stop(bundle) -> bool:
     return bool(np.any(force[before] - base > 5.0))
 
 
-def _ivp_case(rng, i: int, kind: str, seed: int):
-    from .ivp_sim import generate_ivp_case
+def _label_signatures(label: dict, bundles, resim, sigma: dict) -> None:
+    """Add ``signature_snr`` and ``signature_snr_by_channel`` to each concealed effect of
+    ``label``: the case with all its effects against the case without this one."""
+    n = len(label["effects"])
+    for j, e in enumerate(label["effects"]):
+        sig = signature_snr(bundles, resim([k for k in range(n) if k != j]), sigma)
+        e["signature_snr"] = sig["snr"]
+        e["signature_snr_by_channel"] = sig["by_channel"]
 
-    bundles, label = generate_ivp_case(rng, kind, case_ids(i, kind, rng), seed=seed)
-    return bundles, {k: v for k, v in label.items() if k not in ("case", "simulator")}
+
+def _ivp_case(rng, i: int, kind: str, seed: int):
+    from .ivp_sim import generate_ivp_case_with_resimulation
+
+    bundles, label, resim = generate_ivp_case_with_resimulation(
+        rng, kind, case_ids(i, kind, rng), seed=seed
+    )
+    b = label["baseline"]
+    sigma = noise_sigmas(
+        {
+            "current": b["current_noise_a"],
+            "position": b["q_noise_rad"],
+            "velocity": b["qd_noise_rad_s"],
+            "sensor": b["sensor_noise_counts"],
+        }
+    )
+    label = {k: v for k, v in label.items() if k not in ("case", "simulator")}
+    return bundles, label, resim, sigma
 
 
 def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all: bool):
@@ -273,6 +301,18 @@ def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all:
         draw_effect(eid, rng, plant, speeds_rad, alt) for eid, alt in zip(ids, alts, strict=True)
     ]
     bundles = simulate_case(plant, speeds, drifts, seed=seed, effects=_order(effects), **recording)
+
+    def resim(keep: Sequence[int]):
+        kept = _order([effects[j] for j in keep])
+        return simulate_case(plant, speeds, drifts, seed=seed, effects=kept, **recording)
+
+    sigma = noise_sigmas(
+        {
+            "current": float(np.asarray(plant.current_noise_a)),
+            "position": float(recording.get("position_noise_rad", 0.0)),
+            "sensor": float(np.asarray(plant.sensor_noise_counts)),
+        }
+    )
     label = {
         "kind": kind,
         "baseline": {
@@ -297,7 +337,7 @@ def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all:
             for e, alt in zip(effects, alts, strict=True)
         ],
     }
-    return bundles, label
+    return bundles, label, resim, sigma
 
 
 def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
@@ -489,6 +529,39 @@ def _by_simulator(labels: Sequence[dict], results: dict[str, dict]) -> dict[str,
     }
 
 
+def _detectable_scores(labels: Sequence[dict], results: dict[str, dict]) -> dict | None:
+    """The scores over the cases whose every concealed effect is detectable (signature SNR ≥
+    :data:`DETECTABLE_SNR`; null cases always are), each simulator's half, and the count of
+    concealed effects below it; None for labels without signatures."""
+    flags = [case_detectable(lab) for lab in labels]
+    if any(f is None for f in flags):
+        return None
+    subset = [lab for lab, f in zip(labels, flags, strict=True) if f]
+    out = score(subset, results) if subset else {"n_cases": 0}
+    out["by_simulator"] = _by_simulator(subset, results)
+    out["threshold_snr"] = DETECTABLE_SNR
+    out["effects_below_threshold"] = sum(
+        e["signature_snr"] < DETECTABLE_SNR for lab in labels for e in lab["effects"]
+    )
+    out["effects_total"] = sum(len(lab["effects"]) for lab in labels)
+    return out
+
+
+def add_scores(scores: dict, labels: Sequence[dict], results: dict, sindy_results: dict) -> dict:
+    """``by_simulator``, ``detectable`` and (with PySINDy results) ``pysindy`` with its own."""
+    scores["by_simulator"] = _by_simulator(labels, results)
+    det = _detectable_scores(labels, results)
+    if det is not None:
+        scores["detectable"] = det
+    if sindy_results:
+        scores["pysindy"] = score(labels, sindy_results)
+        scores["pysindy"]["by_simulator"] = _by_simulator(labels, sindy_results)
+        det = _detectable_scores(labels, sindy_results)
+        if det is not None:
+            scores["pysindy"]["detectable"] = det
+    return scores
+
+
 def run_benchmark(
     n_cases: int,
     seed: int,
@@ -500,9 +573,11 @@ def run_benchmark(
 ) -> dict:
     """Generate, analyse blind, score; writes ``scores.json`` and ``confusion.png``.
 
-    ``scores.json`` holds the scores over all cases, ``by_simulator`` (each simulator's half)
-    and, with ``sindy``, ``pysindy``: the same scores for PySINDy on the same cases (with its
-    own ``by_simulator``).
+    ``scores.json`` holds the scores over all cases, ``by_simulator`` (each simulator's half),
+    ``detectable`` (the same over the cases whose concealed effects all have a signature SNR ≥
+    :data:`DETECTABLE_SNR`, :mod:`app.mismatch.signature`) and, with ``sindy``, ``pysindy``:
+    the same scores for PySINDy on the same cases (with its own ``by_simulator`` and
+    ``detectable``).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -512,11 +587,7 @@ def run_benchmark(
     results, sindy_results = run_blind(
         out, [lab["case"] for lab in labels], workers=workers, sindy=sindy
     )
-    scores = score(labels, results)
-    scores["by_simulator"] = _by_simulator(labels, results)
-    if sindy:
-        scores["pysindy"] = score(labels, sindy_results)
-        scores["pysindy"]["by_simulator"] = _by_simulator(labels, sindy_results)
+    scores = add_scores(score(labels, results), labels, results, sindy_results)
     sims = ",".join(simulators)
     scores.update(
         {

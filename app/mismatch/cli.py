@@ -112,6 +112,12 @@ def bench_mismatch_command(
             f"{sim}: single {sub['single_accuracy']}, pairs {sub['pair_both_found']}, "
             f"null FDR {sub['null_false_discovery']}"
         )
+    if (d := s.get("detectable")) and d.get("n_cases"):
+        typer.echo(
+            f"detectable (every effect SNR ≥ {d['threshold_snr']:g}; {d['n_cases']} cases, "
+            f"{d['effects_below_threshold']} of {d['effects_total']} effects below): single "
+            f"{d['single_accuracy']}, pairs {d['pair_both_found']}"
+        )
     if "pysindy" in s:
         p = s["pysindy"]
         typer.echo(

@@ -89,6 +89,11 @@ START_ANGLE_BOUND_RAD = 1e-3
 #: semi-implicit Euler leads a continuous-time robot by ≈ dt/2 = 0.5 ms of motion; a
 #: controller may also sample position and current at different instants of its cycle.
 POSITION_LAG_BOUND_S = 0.002
+#: Bounds of the servo's lead over the robot's stamps (s): how far before the first sample the
+#: first command took effect (≤ one physics step: a continuous-time robot's reading at the
+#: command's own stamp already shows its acceleration, which the twin's shows one 1 ms step
+#: later) or, negative, after it (a controller's command latency).
+MOTION_LEAD_BOUNDS_S = (-0.005, 0.001)
 
 
 #: Fitter-side parameters of each candidate (bounds wider than the physical ranges). Starts
@@ -248,6 +253,7 @@ def _nuisance_specs(runs: Sequence[RunData], fixed: dict[str, float]) -> list[Pa
         )
     )
     out.append(ParamSpec("position_lag_s", "s", -POSITION_LAG_BOUND_S, POSITION_LAG_BOUND_S, 0.0))
+    out.append(ParamSpec("motion_lead_s", "s", *MOTION_LEAD_BOUNDS_S, 0.0))
     return out
 
 

@@ -99,6 +99,7 @@ __all__ = [
     "draw_ivp_baseline",
     "draw_ivp_effect",
     "generate_ivp_case",
+    "generate_ivp_case_with_resimulation",
     "simulate_case_ivp",
     "simulate_case_runs_ivp",
     "simulate_run_ivp",
@@ -1075,6 +1076,15 @@ def generate_ivp_case(
 
     A draw whose runs do not all touch the surrogate before the stop command is redrawn
     (effects first, then the baseline)."""
+    bundles, label, _ = generate_ivp_case_with_resimulation(rng, kind, effect_ids, seed=seed)
+    return bundles, label
+
+
+def generate_ivp_case_with_resimulation(
+    rng: np.random.Generator, kind: str, effect_ids: list[str], *, seed: int
+) -> tuple[list[RunBundle], dict, Callable[[Sequence[int]], list[RunBundle]]]:
+    """:func:`generate_ivp_case`, and ``resimulate(keep)``: the same case (same baseline, runs
+    and noise draws) with only the concealed effects at indices ``keep``."""
     if kind not in _KIND_SIZES or len(effect_ids) != _KIND_SIZES[kind]:
         raise ValueError(f"kind {kind!r} does not fit {len(effect_ids)} effect(s)")
     u = rng.uniform
@@ -1117,5 +1127,10 @@ def generate_ivp_case(
                         for e in effects
                     ],
                 }
-                return [r.bundle for r in runs], label
+
+                def resimulate(keep: Sequence[int], effects=effects, baseline=baseline):
+                    kept = [effects[j] for j in keep]
+                    return simulate_case_ivp(baseline, speeds, drifts, seed=seed, effects=kept)
+
+                return [r.bundle for r in runs], label, resimulate
     raise RuntimeError("no valid case drawn")

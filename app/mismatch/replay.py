@@ -234,6 +234,7 @@ def kinematics(
     servo_time_constant_s: float | None = None,
     servo_accel_limit_rad_s2: float | None = None,
     servo_prefilter_s: float = 0.0,
+    motion_lead_s: float = 0.0,
     q0_rad: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, q̇, q̈ used by the current) at every physics step of ``run``.
@@ -249,6 +250,7 @@ def kinematics(
         servo_time_constant_s=servo_time_constant_s,
         servo_accel_limit_rad_s2=servo_accel_limit_rad_s2,
         servo_prefilter_s=servo_prefilter_s,
+        motion_lead_s=motion_lead_s,
     )
     return _integrate(qd, float(run.q_rad[0]) if q0_rad is None else q0_rad)
 
@@ -261,16 +263,19 @@ def velocity_profile(
     servo_time_constant_s: float | None = None,
     servo_accel_limit_rad_s2: float | None = None,
     servo_prefilter_s: float = 0.0,
+    motion_lead_s: float = 0.0,
     cache: dict | None = None,
     cache_key=None,
 ) -> np.ndarray:
     """q̇ at physics steps 0..n of ``run`` (n + 1 values; see :func:`kinematics`). With a
     ``cache``, the servo's part before braking is kept by (``cache_key``, braking step, servo
-    parameters): a change of the stop deceleration alone recomputes only the braking ramp."""
+    parameters): a change of the stop deceleration alone recomputes only the braking ramp.
+    ``motion_lead_s``: the servo runs this far ahead of the robot's stamps (s; > 0: the first
+    command took effect before the first sample), linear between physics steps."""
     servo_time_constant_s, servo_accel_limit_rad_s2 = _servo_defaults(
         servo_time_constant_s, servo_accel_limit_rad_s2
     )
-    servo = (servo_time_constant_s, servo_accel_limit_rad_s2, servo_prefilter_s)
+    servo = (servo_time_constant_s, servo_accel_limit_rad_s2, servo_prefilter_s, motion_lead_s)
     frac = stop_delay_s / PHYSICS_DT_S
     lo = int(np.floor(frac + 1e-9))
     w = frac - lo
@@ -284,11 +289,13 @@ def velocity_profile(
 
 
 def _integrate(qd: np.ndarray, q0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q, q̇, q̈ used) from the q̇ profile at steps 0..n (semi-implicit Euler from q0)."""
+    """(q, q̇, q̈ used) from the q̇ profile at steps 0..n (semi-implicit Euler from q0). The
+    joint is at rest before step 0, so q̈ used at step 0 is q̇[0]/dt (0 unless the servo leads
+    the stamps, ``motion_lead_s``)."""
     dt = PHYSICS_DT_S
     q = q0 + dt * np.concatenate(([0.0], np.cumsum(qd[1:-1])))
     qdd_next = np.diff(qd) / dt
-    qdd_used = np.concatenate(([0.0], qdd_next[:-1]))
+    qdd_used = np.concatenate(([qd[0] / dt], qdd_next[:-1]))
     return q, qd[:-1], qdd_used
 
 
@@ -351,6 +358,27 @@ def _commanded_prefiltered(
     return _servo_track(v1, 0.0, tau, accel, dt)
 
 
+def _led(run: RunData, n: int, tau, accel, dt, tau1, lead_s, cache, cache_key) -> np.ndarray:
+    """:func:`_commanded` (steps 0..n) with the servo ``lead_s`` ahead of the stamps: the
+    profiles ``m`` and ``m + 1`` whole steps ahead, linear between them."""
+
+    def ahead(m: int) -> np.ndarray:
+        def make() -> np.ndarray:
+            if m >= 0:
+                return _commanded(run, n + m, tau, accel, dt, tau1)[m:]
+            return np.concatenate((np.zeros(-m), _commanded(run, n + m, tau, accel, dt, tau1)))
+
+        return _cached(cache, ("servo", cache_key, n, m, tau, accel, tau1), make)
+
+    frac = lead_s / dt
+    lo = int(np.floor(frac + 1e-9))
+    w = frac - lo
+    out = ahead(lo)
+    if w > 1e-9:
+        out = (1.0 - w) * out + w * ahead(lo + 1)
+    return out
+
+
 def _qd_profile(
     run: RunData,
     delay_steps: int,
@@ -358,6 +386,7 @@ def _qd_profile(
     tau: float,
     accel: float,
     tau1: float = 0.0,
+    lead_s: float = 0.0,
     *,
     cache: dict | None = None,
     cache_key=None,
@@ -365,19 +394,11 @@ def _qd_profile(
     n = run.n_steps
     dt = PHYSICS_DT_S
     if run.stop_time_s is None or run.stop_time_s / dt >= n:
-        return _cached(
-            cache,
-            ("servo", cache_key, n, tau, accel, tau1),
-            lambda: _commanded(run, n, tau, accel, dt, tau1),
-        )
+        return _led(run, n, tau, accel, dt, tau1, lead_s, cache, cache_key)
     ks = int(np.rint(run.stop_time_s / dt))
     kb = min(ks + delay_steps, n)
     # the last command holds until braking
-    p1 = _cached(
-        cache,
-        ("servo", cache_key, kb, tau, accel, tau1),
-        lambda: _commanded(run, kb, tau, accel, dt, tau1),
-    )
+    p1 = _led(run, kb, tau, accel, dt, tau1, lead_s, cache, cache_key)
     qd_b = p1[-1]
     j = np.arange(n - kb + 1, dtype=float)
     p3 = (
@@ -421,6 +442,12 @@ BASELINE_PARAMETERS: Mapping[str, tuple[str, str]] = {
         "recorded position sampled this much before the replay's q (nuisance): q − lag·q̇; "
         "a continuous-time robot's position lags the twin's semi-implicit Euler by ≈ dt/2",
     ),
+    "motion_lead_s": (
+        "s",
+        "the servo's motion runs this far ahead of the robot's stamps (nuisance; > 0: the "
+        "first command took effect before the first sample, as a continuous-time robot's "
+        "reading at a command's own stamp already shows its acceleration)",
+    ),
 }
 
 #: The nuisance parameters among :data:`BASELINE_PARAMETERS`.
@@ -432,6 +459,7 @@ NUISANCE_PARAMETERS: tuple[str, ...] = (
     "encoder_offset_rad",
     "start_angle_offset_rad",
     "position_lag_s",
+    "motion_lead_s",
 )
 
 #: Values of the baseline parameters a replay falls back on when ``base`` omits them (the
@@ -443,6 +471,7 @@ BASELINE_DEFAULTS: Mapping[str, float] = {
     "encoder_offset_rad": 0.0,
     "start_angle_offset_rad": 0.0,
     "position_lag_s": 0.0,
+    "motion_lead_s": 0.0,
 }
 
 
@@ -523,8 +552,9 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     a_stop = base["stop_decel_rad_s2"]
     delay = _per_run(eff["stop_latency"]["delay_s"], i) if "stop_latency" in eff else 0.0
     tau1 = float(base["servo_prefilter_s"])
+    lead = float(base["motion_lead_s"])
     q0 = float(run.q_rad[0]) + _per_run(base["start_angle_offset_rad"], i)
-    qd_key = ("qd", i, a_stop, delay, tau_v, accel, tau1)
+    qd_key = ("qd", i, a_stop, delay, tau_v, accel, tau1, lead)
     qd_full = _cached(
         cache,
         qd_key,
@@ -535,6 +565,7 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
             servo_time_constant_s=tau_v,
             servo_accel_limit_rad_s2=accel,
             servo_prefilter_s=tau1,
+            motion_lead_s=lead,
             cache=cache,
             cache_key=i,
         ),
@@ -573,7 +604,13 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
         base["identified_friction_scale"],
         torque_terms,
     )
-    torque = _cached(cache, t_key, lambda: _joint_torque(qd_r, q_r, base, eff))
+    # a run starts at rest: its first stamp sees no friction, whatever acceleration a servo
+    # that leads the stamps (motion_lead_s) has already begun there
+    qd_f = qd_r
+    if rk.size and rk[0] == 0 and qd_r[0] != 0.0:
+        qd_f = qd_r.copy()
+        qd_f[0] = 0.0
+    torque = _cached(cache, t_key, lambda: _joint_torque(qd_f, q_r, base, eff))
     current = (base["inertia_kg_m2"] * qdd[rk] + torque + run.lever_arm_m * force[rk]) / base[
         "torque_constant_nm_per_a"
     ] + base["current_offset_a"]
