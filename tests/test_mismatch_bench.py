@@ -69,3 +69,21 @@ def test_benchmark_labels_each_effect_with_its_signature(bench):
     assert det["threshold_snr"] == 10.0 and det["effects_total"] == 3
     n_det = sum(all(e["signature_snr"] >= 10.0 for e in lab["effects"]) for lab in labels)
     assert det["n_cases"] == n_det >= 1  # the null case is always detectable
+
+
+def test_scores_are_recomputed_from_the_stored_results(bench, tmp_path):
+    import shutil
+
+    from app.mismatch.bench import score_dir
+
+    out, s = bench
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    again = score_dir(copy)
+    for k in ("single_accuracy", "pair_both_found", "null_false_discovery", "seed", "command"):
+        assert again[k] == s[k]
+    assert again["effect_cases_within_noise_gate"] >= 0
+    assert json.loads((copy / "scores.json").read_text())["detectable"] == again["detectable"]
+    (copy / "results" / "case_0001.json").unlink()
+    with pytest.raises(FileNotFoundError, match="case_0001"):
+        score_dir(copy)

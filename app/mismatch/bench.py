@@ -421,6 +421,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
     classes = ["none", *CANDIDATE_IDS, "unexplained"]
     conf = np.zeros((len(classes) - 1, len(classes)), int)
     single_ok, pair_ok, null_fd, errs, ratios = [], [], [], [], []
+    gated = 0  # effect cases the 1.1×-noise gate called none (the baseline absorbed them)
     per_effect: dict[str, list[bool]] = {}
     per_form: dict[str, list[bool]] = {"fitter": [], "alternative": []}
     for lab in labels:
@@ -441,6 +442,8 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             conf[classes.index(true_ids[0]), classes.index(pred0)] += 1
         else:
             pair_ok.append(all(t in found for t in true_ids))
+        if lab["kind"] != "null" and res["verdict"] == "none" and res.get("within_noise"):
+            gated += 1
         for e in lab["effects"]:
             hit = next((f for f in res["effects"] if f["id"] == e["id"]), None)
             if hit is not None and e["magnitude"] != 0:
@@ -470,6 +473,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
         "n_single": len(single_ok),
         "n_pair": len(pair_ok),
         "n_null": len(null_fd),
+        "effect_cases_within_noise_gate": gated,
         "single_accuracy_by_effect": {k: frac(v) for k, v in sorted(per_effect.items())},
         "single_accuracy_by_form": {k: frac(v) for k, v in per_form.items()},
         "confusion": {
@@ -486,6 +490,9 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             "rms_after_over_noise_p90": "90th percentile over explained cases of "
             "max(current, sensor) RMS after / noise floor",
             "seconds_per_case": "wall time of one analysis (one core)",
+            "effect_cases_within_noise_gate": "single and pair cases called none because "
+            "every channel's RMS after the baseline fit is within 1.1× its noise (the "
+            "issue's rule): the baseline's parameters absorbed the concealed effects",
         },
     }
 
@@ -559,6 +566,39 @@ def add_scores(scores: dict, labels: Sequence[dict], results: dict, sindy_result
         det = _detectable_scores(labels, sindy_results)
         if det is not None:
             scores["pysindy"]["detectable"] = det
+    return scores
+
+
+def score_dir(out: str | Path) -> dict:
+    """Score the results already in ``out`` (``labels/``, ``results/``, ``results_sindy/``)
+    again — after a change to the scoring, never to the analyser — and rewrite
+    ``scores.json`` and ``confusion.png``; the run's own keys (seed, timing) are kept."""
+    out = Path(out)
+    labels = json.loads((out / "labels" / "labels.json").read_text())
+    missing = [
+        lab["case"] for lab in labels if not (out / "results" / f"{lab['case']}.json").is_file()
+    ]
+    if missing:
+        raise FileNotFoundError(f"{out / 'results'}: no result for {', '.join(missing[:5])}")
+    results = {
+        lab["case"]: json.loads((out / "results" / f"{lab['case']}.json").read_text())
+        for lab in labels
+    }
+    sdir = out / "results_sindy"
+    sindy_results = {
+        lab["case"]: json.loads((sdir / f"{lab['case']}.json").read_text())
+        for lab in labels
+        if (sdir / f"{lab['case']}.json").is_file()
+    }
+    if sindy_results and len(sindy_results) != len(labels):
+        raise FileNotFoundError(f"{sdir}: {len(sindy_results)} of {len(labels)} results")
+    old = json.loads((out / "scores.json").read_text()) if (out / "scores.json").is_file() else {}
+    scores = add_scores(score(labels, results), labels, results, sindy_results)
+    for k in ("seed", "workers", "generation_seconds", "total_seconds", "simulators", "command"):
+        if k in old:
+            scores[k] = old[k]
+    (out / "scores.json").write_text(json.dumps(scores, indent=1))
+    plot_confusion(scores, out / "confusion.png")
     return scores
 
 
