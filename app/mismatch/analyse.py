@@ -49,6 +49,7 @@ from ..core.effects_library import (
 from ._blas import single_threaded_blas
 from .fit import (
     EXTENSION_SPECS,
+    NEW_IN_EXTENDED_FORM,
     PRESETS,
     TwinFit,
     data_noise,
@@ -183,24 +184,36 @@ class MismatchAnalyser:
         if self.within_noise_:
             significant = []  # every channel at the noise: nothing to explain
         while significant and len(selected) < self.max_effects:
-            options = [(c, False) for c in self.candidates if c not in selected]
-            options += [(c, True) for c in selected if c in EXTENSION_SPECS and c not in extended]
+            # (id, refinement of a selected effect, candidate's extended list)
+            options = [(c, False, extended) for c in self.candidates if c not in selected]
+            # candidates whose second form is a different mechanism, not a second term: also
+            # tried in it from the start (a two-mass joint rings where a series spring cannot)
+            options += [
+                (c, False, [*extended, c])
+                for c in self.candidates
+                if c in NEW_IN_EXTENDED_FORM and c not in selected
+            ]
+            options += [
+                (c, True, [*extended, c])
+                for c in selected
+                if c in EXTENSION_SPECS and c not in extended
+            ]
             scores = []
-            for cid, is_ext in options:
+            for cid, is_ext, ext in options:
                 effs = selected if is_ext else [*selected, cid]
-                ext = [*extended, cid] if is_ext else extended
                 fit_c = self._refit(
                     current, effs, ext, cid, self.screen_nfev, frozen=self.screen_frozen
                 )
-                scores.append({"id": cid, "extension": is_ext, "fit": fit_c, "effects": effs})
+                scores.append(
+                    {"id": cid, "extension": is_ext, "fit": fit_c, "effects": effs, "ext": ext}
+                )
             for sc in scores:
                 sc["delta_bic"] = float(current.bic_ - sc["fit"].bic_)
             scores.sort(key=lambda sc: -sc["delta_bic"])
             full = scores[: self.n_full_refits]
             full += [sc for sc in scores[self.n_full_refits :] if sc["extension"]]
             for sc in full:
-                ext = [*extended, sc["id"]] if sc["extension"] else extended
-                sc["fit"] = self._refit(sc["fit"], sc["effects"], ext, None, self.refit_nfev)
+                sc["fit"] = self._refit(sc["fit"], sc["effects"], sc["ext"], None, self.refit_nfev)
                 sc["delta_bic"] = float(current.bic_ - sc["fit"].bic_)
             for sc in scores:
                 sc["excess_fraction"] = self._excess_fraction(current, sc["fit"])
@@ -210,6 +223,7 @@ class MismatchAnalyser:
                 {
                     "id": sc["id"],
                     "refinement": sc["extension"],
+                    "extended_form": sc["id"] in sc["ext"],
                     "delta_bic": sc["delta_bic"],
                     "excess_fraction": sc["excess_fraction"],
                 }
@@ -238,7 +252,7 @@ class MismatchAnalyser:
                     ).fit(self.runs_, self.noise_, init=sc["fit"].params_)
                     if alone.bic_ - sc["fit"].bic_ <= self.delta_bic_threshold:
                         # the gain is real only if it persists from the polished optimum
-                        again = self._refit(alone, sc["effects"], extended, None, self.refit_nfev)
+                        again = self._refit(alone, sc["effects"], sc["ext"], None, self.refit_nfev)
                         if alone.bic_ - again.bic_ > self.delta_bic_threshold:
                             sc["fit"] = again
                             sc["delta_bic"] = float(current.bic_ - again.bic_)
@@ -259,7 +273,7 @@ class MismatchAnalyser:
                     )
                 sc["held_out_gain"] = None
                 if ok and fold_fits is not None:
-                    cand_folds = self._fold_fits(sc["fit"], sc["effects"], extended, folds)
+                    cand_folds = self._fold_fits(sc["fit"], sc["effects"], sc["ext"], folds)
                     gain_ho = self._held_out(fold_fits, folds) - self._held_out(cand_folds, folds)
                     sc["held_out_gain"] = float(gain_ho)
                     # a missing second effect can spoil the held-out test of a strong first one
@@ -267,7 +281,11 @@ class MismatchAnalyser:
                     if ok:
                         fold_fits = cand_folds
                 for rec in record:
-                    if rec["id"] == sc["id"] and not rec["refinement"]:
+                    if (
+                        rec["id"] == sc["id"]
+                        and not rec["refinement"]
+                        and rec["extended_form"] == (sc["id"] in sc["ext"])
+                    ):
                         rec["held_out_gain"] = sc["held_out_gain"]
                         rec["cell_reduction"] = sc.get("cell_reduction")
                 if ok:
@@ -285,6 +303,7 @@ class MismatchAnalyser:
             if best is None:
                 break
             selected.append(best["id"])
+            extended = list(best["ext"])
             self._accepted[best["id"]] = {
                 "delta_bic": best["delta_bic"],
                 "held_out_gain": best["held_out_gain"],
@@ -359,12 +378,17 @@ class MismatchAnalyser:
         if new is not None:
             init.update(self._candidate_init(new, current))
             key = None
-            if new in extended:
+            if new in extended and any(sp.name == "tau2_s" for sp in EXTENSION_SPECS[new]):
                 key = f"{new}.tau2_s"
             elif new in ("tissue_relaxation", "sensor_creep"):
                 key = f"{new}.tau_s"
             if key is not None:
                 starts = [{**init, key: 3.0}, {**init, key: 0.4}]
+            if new == "joint_compliance" and new in extended:
+                # a two-mass link from zero compliance has no gradient: start from gear
+                # stiffnesses of 1e5 and 2.5e4 N·m/rad (ω ≈ 60–160 rad/s at ρ = 0.5)
+                key = "joint_compliance.compliance_rad_per_nm"
+                starts = [{**init, key: max(float(init.get(key, 0.0)), c)} for c in (1e-5, 4e-5)]
             if new == "stop_latency":
                 # the delay trades off against a_stop (a baseline without it brakes slowly and
                 # bends the nuisance parameters): also start from the recorded velocity's own
@@ -609,6 +633,9 @@ def _effect_for(cid, params, per_run, base, runs):
     if cid == "sensor_creep" and "beta2" in kw:
         return SensorCreepTwoTerm(kw["beta"], kw["tau_s"], kw["beta2"], kw["tau2_s"])
     if cid == "joint_compliance":
+        # the two-mass extension's link leaves the static deflection (the magnitude) alone
+        kw.pop("link_inertia_fraction", None)
+        kw.pop("damping_ratio", None)
         kw.update(
             stiffness_a_n=base["stiffness_a_n"],
             stiffness_b_per_m=base["stiffness_b_per_m"],

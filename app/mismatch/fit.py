@@ -140,7 +140,18 @@ EXTENSION_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
         ParamSpec("beta2", "1", -0.6, 0.6, 0.0),
         ParamSpec("tau2_s", "s", 0.03, 40.0, 6.0, log=True),
     ),
+    # the link as a second mass on the gear spring (two-mass joint: current rings at the stop)
+    "joint_compliance": (
+        ParamSpec("link_inertia_fraction", "1", 0.0, 0.95, 0.5),
+        ParamSpec("damping_ratio", "1", 0.05, 2.0, 0.5),
+    ),
 }
+
+
+#: Candidates whose extension is another mechanism rather than a second term: the analysis
+#: also screens them in that form before they are selected (a two-mass joint's current rings
+#: at the stop; the quasi-static series spring alone gains nothing there).
+NEW_IN_EXTENDED_FORM: tuple[str, ...] = ("joint_compliance",)
 
 
 def effect_specs(effect_id: str, extended: bool = False) -> tuple[ParamSpec, ...]:

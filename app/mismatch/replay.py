@@ -25,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import lfilter
+from scipy.signal import cont2discrete, lfilter, ss2tf
 
 from ..bundles import RunBundle
 from ..core.effects_library import _series_spring_force
@@ -586,7 +586,20 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
         base["stiffness_b_per_m"],
         contact,
     )
-    force = _cached(cache, f_key, lambda: _contact_force(run, q, q_contact, base, eff))
+    jc = eff.get("joint_compliance", {})
+    two_mass = "link_inertia_fraction" in jc
+    if two_mass:
+        # the link as a second mass on the gear spring: its dynamic deflection e (rad) and
+        # acceleration ë, driven by the motor's q̈ (the static deflection is the series spring's)
+        e_d, edd_d = _cached(
+            cache,
+            ("link", kin_key, base["inertia_kg_m2"], tuple(sorted(jc.items()))),
+            lambda: _link_dynamics(qdd, base["inertia_kg_m2"], jc),
+        )
+        q_link = q - e_d
+    else:
+        q_link = q
+    force = _cached(cache, f_key, lambda: _contact_force(run, q_link, q_contact, base, eff))
 
     rk = run.robot_k
     qd_r = qd[rk]
@@ -614,6 +627,10 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     current = (base["inertia_kg_m2"] * qdd[rk] + torque + run.lever_arm_m * force[rk]) / base[
         "torque_constant_nm_per_a"
     ] + base["current_offset_a"]
+    if two_mass:
+        # the motor's torque carries the link's inertial lag: τ = J·q̈_m − J_l·ë + …
+        j_link = float(jc["link_inertia_fraction"]) * base["inertia_kg_m2"]
+        current = current - j_link * edd_d[rk] / base["torque_constant_nm_per_a"]
     if "current_offset_drift" in eff:
         current = current + eff["current_offset_drift"]["rate_a_per_s"] * run.t_s
 
@@ -692,6 +709,34 @@ def _on_grid(run: RunData) -> bool:
         )
         run.meta["_sensor_on_grid"] = cached
     return cached
+
+
+def _link_dynamics(qdd_motor: np.ndarray, inertia_kg_m2: float, p) -> tuple[np.ndarray, np.ndarray]:
+    """Dynamic deflection e (rad) and its acceleration ë (rad/s²) of a link of inertia
+    ρ·J on the gear spring k = 1/compliance with damping ratio ζ, at every physics step:
+    ë + 2ζω·ė + ω²·e = q̈_motor, ω² = k / (ρ·J), from rest; exact (zero-order hold) per 1 ms
+    step. The contact's own stiffness on the link (≪ k at small force) is left out."""
+    rho = float(p["link_inertia_fraction"])
+    comp = float(p["compliance_rad_per_nm"])
+    n = qdd_motor.size
+    if rho <= 0.0 or comp <= 0.0:
+        return np.zeros(n), np.zeros(n)
+    w2 = 1.0 / (comp * rho * inertia_kg_m2)
+    w = np.sqrt(w2)
+    zeta = float(p["damping_ratio"])
+    a = np.array([[0.0, 1.0], [-w2, -2.0 * zeta * w]])
+    b = np.array([[0.0], [1.0]])
+    ad, bd, *_ = cont2discrete((a, b, np.eye(2), np.zeros((2, 1))), PHYSICS_DT_S, method="zoh")
+    # two outputs (e, ė) of one state-space filter, as transfer functions for lfilter
+    e = _ss_output(ad, bd, np.array([[1.0, 0.0]]), qdd_motor)
+    ed = _ss_output(ad, bd, np.array([[0.0, 1.0]]), qdd_motor)
+    edd = qdd_motor - 2.0 * zeta * w * ed - w2 * e
+    return e, edd
+
+
+def _ss_output(ad, bd, c, u) -> np.ndarray:
+    num, den = ss2tf(ad, bd, c, np.zeros((1, 1)))
+    return lfilter(np.ravel(num), den, u)
 
 
 def _contact_force(
