@@ -18,7 +18,9 @@
    and reach ``min_relative_bic`` of the first one's ΔBIC; the top ``n_full_refits``
    candidates are tried in ΔBIC order. A selected relaxation or creep may instead
    be *refined* with a second exponential when that scores best (form misfit is not a new
-   effect). A candidate whose gain the current model reaches on its own when restarted from
+   effect); ``joint_compliance`` is also screened from the start in its two-mass form (the
+   link as a second mass on the gear spring, ``NEW_IN_EXTENDED_FORM``). A candidate whose
+   gain the current model reaches on its own when restarted from
    the candidate's parameters (a better optimum, not new physics) is rejected and the model
    is polished instead, unless refitted from the polished optimum it still gains. Selection
    stops when no significant cell remains. Then **backward elimination**
