@@ -13,6 +13,8 @@ from app.core.effects_library import (
     ALTERNATIVE_FORMS,
     CANDIDATE_IDS,
     CANDIDATES,
+    ContactDampingCombined,
+    ContactDampingKelvinVoigt,
     TissueRelaxationProny,
     effect_magnitude,
 )
@@ -127,6 +129,27 @@ def test_replay_reproduces_the_twin_noise_free(eid):
         assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
         assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
         assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0  # integer quantisation
+
+
+@pytest.mark.parametrize(
+    ("lam", "c", "twin_effect"),
+    [
+        (0.0, 80.0, ContactDampingKelvinVoigt(80.0)),  # the alternative form exactly
+        (3.0, 40.0, ContactDampingCombined(3.0, 40.0)),
+    ],
+)
+def test_replay_of_the_extended_contact_damping_reproduces_the_twin(lam, c, twin_effect):
+    """The fitter's extended contact damping (force-proportional λ plus viscous c) replays
+    what the twin simulates with it; with λ = 0 it is the Kelvin–Voigt alternative form."""
+    plant = PlantParams(**{**PLANT.__dict__, "current_noise_a": 0.0, "sensor_noise_counts": 0.0})
+    runs = _runs([twin_effect], plant=plant)
+    params = {"damping_s_per_m": lam, "linear_n_s_per_m": c}
+    pred = replay(runs, dict(PLANT_BASE), [EffectTerm("contact_damping", params)])
+    for run, p in zip(runs, pred, strict=True):
+        assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
+        assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0
+    pairs = zip(runs, replay(runs, dict(PLANT_BASE), []), strict=True)
+    assert max(np.max(np.abs(r.sensor_counts - w["sensor"])) for r, w in pairs) > 1e3
 
 
 def test_baseline_fit_recovers_known_parameters(clean):

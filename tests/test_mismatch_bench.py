@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from app.mismatch.bench import run_benchmark
+from app.mismatch.bench import run_benchmark, score
 
 
 @pytest.fixture(scope="module")
@@ -87,3 +87,29 @@ def test_scores_are_recomputed_from_the_stored_results(bench, tmp_path):
     (copy / "results" / "case_0001.json").unlink()
     with pytest.raises(FileNotFoundError, match="case_0001"):
         score_dir(copy)
+
+
+def test_extra_effects_beside_the_true_ones_are_counted():
+    def lab(case, kind, ids):
+        effects = [{"id": i, "magnitude": 1.0, "alternative": False} for i in ids]
+        return {"case": case, "kind": kind, "effects": effects}
+
+    def res(ids):
+        effects = [{"id": i, "magnitude": 1.0} for i in ids]
+        rms = {"current": 1.0, "sensor": 1.0}
+        verdict = "explained" if ids else "none"
+        return {"verdict": verdict, "effects": effects, "rms_after_over_noise": rms, "seconds": 1}
+
+    labels = [
+        lab("a", "single", ["foam_toe"]),
+        lab("b", "pair", ["foam_toe", "sensor_creep"]),
+        lab("c", "null", []),
+    ]
+    results = {
+        "a": res(["foam_toe", "contact_damping"]),  # right first, one extra
+        "b": res(["sensor_creep", "foam_toe"]),  # exactly the truth
+        "c": res([]),
+    }
+    s = score(labels, results)
+    assert s["single_accuracy"] == 1.0 and s["pair_both_found"] == 1.0
+    assert s["effect_cases_with_extra_effects"] == 0.5

@@ -5,13 +5,22 @@ parameters still counted in the BIC."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from app.core.params import PlantParams
 from app.core.units import deg_to_rad
 from app.mismatch.analyse import MismatchAnalyser
-from app.mismatch.fit import PRESETS, TwinFit, baseline_specs, data_noise
+from app.mismatch.fit import (
+    EFFECT_NULLS,
+    EFFECT_SPECS,
+    PRESETS,
+    TwinFit,
+    baseline_specs,
+    data_noise,
+)
 from app.mismatch.replay import NUISANCE_PARAMETERS, replay, run_data_from_bundle
 from app.mismatch.simulate import simulate_case
 
@@ -154,6 +163,36 @@ def test_backward_elimination_drops_an_effect_the_others_do_not_need(unstated):
     assert dropped["id"] in two and dropped["id"] != selected[0]
     assert dropped["bic_loss"] <= a.delta_bic_threshold
     assert current.effects == selected
+
+
+def test_a_screen_from_the_nested_null_never_ends_worse_than_the_model_it_extends(unstated):
+    """The screen's null start is the current model exactly, so a candidate can only gain
+    there; a typical-amplitude start alone may end far worse after a few evaluations."""
+    _, a = unstated
+    base = a.baseline_fit_
+    for cid, nulls in EFFECT_NULLS.items():
+        specs = {s.name: s for s in EFFECT_SPECS[cid]}
+        assert set(nulls) <= set(specs), cid
+        assert any(specs[k].init != v for k, v in nulls.items()), cid  # else nothing to add
+        for k, v in nulls.items():
+            assert specs[k].low <= v <= specs[k].high, (cid, k)
+        fit = a._refit(base, [cid], [], cid, 2, null_start=True)
+        assert fit.cost_ <= base.cost_ * (1.0 + 1e-6), cid
+
+
+def test_a_held_out_run_gets_its_own_encoder_offset(unstated):
+    """The held-out test scores the shared model: an unseen run's encoder zero offset (a
+    per-run contact shift) is fitted to that run, not predicted from the others' mean."""
+    runs, a = unstated
+    base = a.baseline_fit_
+    refit = base.held_out_cost(runs, a.noise_, refit_per_run=True)
+    assert refit == pytest.approx(base.cost_, rel=2e-3)  # on its own runs: the fit's own cost
+    # run 0's encoder reads 1e-4 rad high (58 µm of arc at the elbow): contact comes earlier
+    shifted = [dataclasses.replace(runs[0], q_rad=runs[0].q_rad + 1e-4), *runs[1:]]
+    plain = base.held_out_cost(shifted, a.noise_)
+    own = base.held_out_cost(shifted, a.noise_, refit_per_run=True)
+    assert plain - base.cost_ > 500.0, plain  # ≈ 1,250 here
+    assert own - base.cost_ < 0.05 * (plain - base.cost_), own
 
 
 def test_the_position_channels_sampling_lag_is_fitted():

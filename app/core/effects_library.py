@@ -178,6 +178,26 @@ class ContactDampingKelvinVoigt(Effect):
         return self.damping_n_s_per_m * _DAMP_REF_RATE_M_S
 
 
+class ContactDampingCombined(Effect):
+    """Fitter's extended form: F = F_in·(1 + λ·ẋ) + c·ẋ while in contact, clipped at 0 (the
+    force-proportional and the viscous part together; either may be 0)."""
+
+    effect_id: ClassVar[str] = "contact_damping"
+
+    def __init__(self, damping_s_per_m: float, linear_n_s_per_m: float):
+        self.damping_s_per_m = float(damping_s_per_m)
+        self.linear_n_s_per_m = float(linear_n_s_per_m)
+
+    def contact_force_n(self, force_n, x_m, xd_m_s, dt_s):
+        f = force_n * (1.0 + self.damping_s_per_m * xd_m_s) + self.linear_n_s_per_m * xd_m_s
+        return np.where(x_m > 0, np.maximum(f, 0.0), 0.0)
+
+    def magnitude(self) -> float:
+        return (
+            self.damping_s_per_m * _DAMP_REF_FORCE_N + self.linear_n_s_per_m
+        ) * _DAMP_REF_RATE_M_S
+
+
 @register_effect
 class FoamToe(Effect):
     """Fitter form: soft toe F = F_in·[1 − f·e^(−x/x_t)] for x > 0.

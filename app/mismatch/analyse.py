@@ -44,12 +44,14 @@ from ..core.effects import make_effect
 from ..core.effects_library import (
     CANDIDATE_IDS,
     CANDIDATES,
+    ContactDampingCombined,
     SensorCreepTwoTerm,
     TissueRelaxationProny,
     effect_magnitude,
 )
 from ._blas import single_threaded_blas
 from .fit import (
+    EFFECT_NULLS,
     EXTENSION_SPECS,
     NEW_IN_EXTENDED_FORM,
     PRESETS,
@@ -204,7 +206,13 @@ class MismatchAnalyser:
             for cid, is_ext, ext in options:
                 effs = selected if is_ext else [*selected, cid]
                 fit_c = self._refit(
-                    current, effs, ext, cid, self.screen_nfev, frozen=self.screen_frozen
+                    current,
+                    effs,
+                    ext,
+                    cid,
+                    self.screen_nfev,
+                    frozen=self.screen_frozen,
+                    null_start=not is_ext,
                 )
                 scores.append(
                     {"id": cid, "extension": is_ext, "fit": fit_c, "effects": effs, "ext": ext}
@@ -371,10 +379,12 @@ class MismatchAnalyser:
         new: str | None,
         nfev: int,
         frozen: Sequence[str] = (),
+        null_start: bool = False,
     ) -> TwinFit:
         """Fit ``effects`` from ``current``'s parameters; ``new`` (the added candidate or
         refined effect) gets its own starting values (two time-constant starts where it has
-        one)."""
+        one). With ``null_start`` a new candidate whose typical start is not its nested null
+        (:data:`~app.mismatch.fit.EFFECT_NULLS`) is also started there; the lower cost wins."""
         init = dict(current.params_)
         starts = [init]
         if new is not None:
@@ -391,6 +401,15 @@ class MismatchAnalyser:
                 # stiffnesses of 1e5 and 2.5e4 N·m/rad (ω ≈ 60–160 rad/s at ρ = 0.5)
                 key = "joint_compliance.compliance_rad_per_nm"
                 starts = [{**init, key: max(float(init.get(key, 0.0)), c)} for c in (1e-5, 4e-5)]
+            if (
+                new == "contact_damping"
+                and new in extended
+                and f"{new}.damping_s_per_m" not in current.params_
+            ):
+                # screened in the extended form from the start: the viscous part alone first
+                # (λ at a typical 2 s/m on top of it lost ΔBIC 1,300 in a 5-evaluation screen
+                # of a Kelvin–Voigt case that c alone explains)
+                starts = [{**init, f"{new}.damping_s_per_m": 0.0}]
             if new == "stop_latency":
                 # the delay trades off against a_stop (a baseline without it brakes slowly and
                 # bends the nuisance parameters): also start from the recorded velocity's own
@@ -408,6 +427,9 @@ class MismatchAnalyser:
                         "position_lag_s": 0.0,
                     },
                 ]
+            if null_start and new in EFFECT_NULLS and new not in extended:
+                nulls = {f"{new}.{k}": v for k, v in EFFECT_NULLS[new].items()}
+                starts = [*starts, {**init, **nulls}]
         best = None
         for k, st in enumerate(starts):
             # the re-braked start moves far from the current optimum: give it time to settle
@@ -474,7 +496,7 @@ class MismatchAnalyser:
 
     def _held_out(self, fits: Sequence[TwinFit], folds) -> float:
         return sum(
-            f.held_out_cost([self.runs_[i] for i in test], self.noise_)
+            f.held_out_cost([self.runs_[i] for i in test], self.noise_, refit_per_run=True)
             for f, (_, test) in zip(fits, folds, strict=True)
         )
 
@@ -634,6 +656,8 @@ def _effect_for(cid, params, per_run, base, runs):
         return TissueRelaxationProny(g1, kw["tau_s"], g2, kw["tau2_s"])
     if cid == "sensor_creep" and "beta2" in kw:
         return SensorCreepTwoTerm(kw["beta"], kw["tau_s"], kw["beta2"], kw["tau2_s"])
+    if cid == "contact_damping" and "linear_n_s_per_m" in kw:
+        return ContactDampingCombined(kw["damping_s_per_m"], kw["linear_n_s_per_m"])
     if cid == "joint_compliance":
         # the two-mass extension's link leaves the static deflection (the magnitude) alone
         kw.pop("link_inertia_fraction", None)
@@ -729,6 +753,12 @@ def explanation(cid: str, p: Mapping[str, float], u: Mapping[str, float]) -> str
             f"The contact force rises by {pm('damping_s_per_m', '.2f')} × the indentation rate "
             "(s/m) relative to the elastic force: at 40 mm/s that is "
             f"{p['damping_s_per_m'] * 4:.1f} % more force while loading, lost when the robot stops."
+            + (
+                f" A viscous part of {pm('linear_n_s_per_m', '.3g')} N·s/m adds "
+                f"{p['linear_n_s_per_m'] * 0.04:.2f} N at 40 mm/s from first touch on."
+                if "linear_n_s_per_m" in p
+                else ""
+            )
         ),
         "stribeck_friction": lambda: (
             "Friction exceeds Coulomb + viscous by up to "

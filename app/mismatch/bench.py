@@ -420,7 +420,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
     """The benchmark's scores (see the module docstring of the issue)."""
     classes = ["none", *CANDIDATE_IDS, "unexplained"]
     conf = np.zeros((len(classes) - 1, len(classes)), int)
-    single_ok, pair_ok, null_fd, errs, ratios = [], [], [], [], []
+    single_ok, pair_ok, null_fd, errs, ratios, extra = [], [], [], [], [], []
     gated = 0  # effect cases the 1.1×-noise gate called none (the baseline absorbed them)
     per_effect: dict[str, list[bool]] = {}
     per_form: dict[str, list[bool]] = {"fitter": [], "alternative": []}
@@ -442,6 +442,8 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             conf[classes.index(true_ids[0]), classes.index(pred0)] += 1
         else:
             pair_ok.append(all(t in found for t in true_ids))
+        if lab["kind"] != "null":
+            extra.append(any(f not in true_ids for f in found))
         if lab["kind"] != "null" and res["verdict"] == "none" and res.get("within_noise"):
             gated += 1
         for e in lab["effects"]:
@@ -463,6 +465,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
         "single_accuracy": frac(single_ok),
         "pair_both_found": frac(pair_ok),
         "null_false_discovery": frac(null_fd),
+        "effect_cases_with_extra_effects": frac(extra),
         "median_param_rel_error": float(np.median(errs)) if errs else None,
         "rms_after_over_noise_p90": float(np.percentile(ratios, 90)) if ratios else None,
         "rms_after_within_1_3_fraction": frac([x <= 1.3 for x in ratios]),
@@ -485,6 +488,8 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             "single_accuracy": "single-effect cases whose first selected effect is the truth",
             "pair_both_found": "two-effect cases with both true ids among the selected",
             "null_false_discovery": "null cases with a verdict other than 'none'",
+            "effect_cases_with_extra_effects": "single and pair cases whose selected effects "
+            "include an id that was not concealed (a false discovery beside the true ones)",
             "median_param_rel_error": "|fitted − true| / |true| of each found effect's "
             "magnitude (CandidateInfo.magnitude: one comparable number across forms)",
             "rms_after_over_noise_p90": "90th percentile over explained cases of "

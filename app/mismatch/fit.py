@@ -94,6 +94,8 @@ POSITION_LAG_BOUND_S = 0.002
 #: command's own stamp already shows its acceleration, which the twin's shows one 1 ms step
 #: later) or, negative, after it (a controller's command latency).
 MOTION_LEAD_BOUNDS_S = (-0.005, 0.001)
+#: Evaluations of a held-out run's own nuisance fit (encoder offset, start angle).
+HELD_OUT_NUISANCE_NFEV = 10
 
 
 #: Fitter-side parameters of each candidate (bounds wider than the physical ranges). Starts
@@ -129,6 +131,20 @@ EFFECT_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
 }
 
 
+#: Each candidate's nested null (the baseline exactly) where its start above is not: the
+#: screening also starts there, since a typical amplitude on top of a baseline that absorbed
+#: part of the effect needs more iterations to unwind than a screen has (a ``contact_damping``
+#: screen from 2 s/m lost ΔBIC 1,700 in 5 evaluations where the null start gained 960).
+EFFECT_NULLS: Mapping[str, Mapping[str, float]] = {
+    "tissue_relaxation": {"g1": 0.0},
+    "contact_damping": {"damping_s_per_m": 0.0},
+    "stribeck_friction": {"delta_torque_nm": 0.0},
+    "stream_latency": {"delay_s": 0.0},
+    "foam_toe": {"toe_fraction": 0.0},
+    "sensor_creep": {"beta": 0.0},
+}
+
+
 #: Second terms the fitter may add to a selected effect when its own form leaves a residual
 #: (form refinement; not a new effect).
 EXTENSION_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
@@ -140,6 +156,9 @@ EXTENSION_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
         ParamSpec("beta2", "1", -0.6, 0.6, 0.0),
         ParamSpec("tau2_s", "s", 0.03, 40.0, 6.0, log=True),
     ),
+    # a viscous (Kelvin–Voigt) part beside the force-proportional one: damping present at
+    # first touch, where the elastic force and with it λ·F·ẋ are still ≈ 0
+    "contact_damping": (ParamSpec("linear_n_s_per_m", "N·s/m", 0.0, 2000.0, 20.0),),
     # the link as a second mass on the gear spring (two-mass joint: current rings at the stop)
     "joint_compliance": (
         ParamSpec("link_inertia_fraction", "1", 0.0, 0.95, 0.5),
@@ -151,7 +170,7 @@ EXTENSION_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
 #: Candidates whose extension is another mechanism rather than a second term: the analysis
 #: also screens them in that form before they are selected (a two-mass joint's current rings
 #: at the stop; the quasi-static series spring alone gains nothing there).
-NEW_IN_EXTENDED_FORM: tuple[str, ...] = ("joint_compliance",)
+NEW_IN_EXTENDED_FORM: tuple[str, ...] = ("joint_compliance", "contact_damping")
 
 
 def effect_specs(effect_id: str, extended: bool = False) -> tuple[ParamSpec, ...]:
@@ -376,6 +395,8 @@ class _Problem:
                         self.entries.append((eid, s, i))
                 else:
                     self.entries.append((eid, s, None))
+        #: effect terms held at given values (not fitted): a held-out run's replay
+        self.terms_fixed: list[EffectTerm] = []
         self.cache: dict = {}
 
     # names of the flat vector, e.g. "stop_latency.delay_s[2]"
@@ -415,7 +436,7 @@ class _Problem:
                 eff[eid][s.name] = float(v)
         for (eid, name), arr in per_run.items():
             (base if eid is None else eff[eid])[name] = arr
-        return base, [EffectTerm(eid, eff[eid]) for eid in self.effects]
+        return base, [*(EffectTerm(eid, eff[eid]) for eid in self.effects), *self.terms_fixed]
 
     def predict(self, values: np.ndarray, only: Sequence[int] | None = None):
         base, terms = self.unpack(values)
@@ -646,10 +667,20 @@ class TwinFit:
                 unc.setdefault(key, []).append(float(e))
         return params, unc
 
-    def held_out_cost(self, runs: Sequence[RunData], noise: Mapping[str, float]) -> float:
+    def held_out_cost(
+        self,
+        runs: Sequence[RunData],
+        noise: Mapping[str, float],
+        *,
+        refit_per_run: bool = False,
+    ) -> float:
         """Robust cost (½Σρ, same loss) of this fit's prediction on other ``runs``.
 
-        Per-run parameters (stop delays) of unseen runs take the mean of the fitted ones.
+        Per-run parameters (stop delays) of unseen runs take the mean of the fitted ones. With
+        ``refit_per_run`` the baseline's per-run nuisance parameters (encoder zero offset,
+        start angle) are instead fitted to each unseen run with everything shared held at
+        this fit's values, and their prior terms count: they belong to the run, not to the
+        model under test (an effect whose gain rests on per-run contact shifts then fails).
         """
         params = {
             k: (float(np.mean(v)) if isinstance(v, list) else v) for k, v in self.params_.items()
@@ -659,6 +690,9 @@ class TwinFit:
         for eid in self.effects:
             specs = effect_specs(eid, eid in self.extended)
             terms.append(EffectTerm(eid, {s.name: params[f"{eid}.{s.name}"] for s in specs}))
+        prior = 0.0
+        if refit_per_run:
+            base, prior = self._refit_per_run(runs, noise, base, terms)
         pred = replay(runs, base, terms)
         total = 0.0
         f2 = self.f_scale**2
@@ -669,7 +703,36 @@ class TwinFit:
                     r = r - np.mean(r)
                 z = (r / noise[ch]) ** 2 / f2
                 total += 0.5 * f2 * float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)))
-        return total
+        return total + prior
+
+    def _refit_per_run(self, runs, noise, base: dict, terms: list[EffectTerm]):
+        """(baseline with the per-run nuisance fitted to ``runs``, ½Σ of their priors²)."""
+        specs, fixed = baseline_specs(runs, noise, self.preset)
+        per = [s for s in specs if s.per_run]
+        if not per:
+            return base, 0.0
+        held = {k: v for k, v in base.items() if k not in {s.name for s in per}}
+        prob = _Problem(runs, per, (), noise, (1.0, 1.0), (), {**fixed, **held})
+        prob.terms_fixed = list(terms)
+        prob.gain_prior = (held["sensor_gain_counts_per_n"], 1.0)
+        lo, hi = prob.bounds()
+        x0 = np.array([float(np.clip(s.init, s.low, s.high)) for _, s, _ in prob.entries])
+        z0 = np.clip(prob.to_internal(x0), lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
+        sol = least_squares(
+            prob.residuals,
+            z0,
+            jac=lambda z: prob.jacobian(z),
+            bounds=(lo, hi),
+            loss=self.loss,
+            f_scale=self.f_scale,
+            x_scale="jac",
+            max_nfev=HELD_OUT_NUISANCE_NFEV,
+            method="trf",
+        )
+        values = prob.to_values(sol.x)
+        fitted, _ = prob.unpack(values)
+        prior = 0.5 * float(np.sum(prob.prior_residuals(values) ** 2))
+        return fitted, prior
 
 
 def estimate_noise(

@@ -753,8 +753,12 @@ def _contact_force(
         p = eff["foam_toe"]
         f = f * (1.0 - p["toe_fraction"] * np.exp(-x / p["toe_length_m"]))
     if "contact_damping" in eff:
+        p = eff["contact_damping"]
         xd = np.diff(x, prepend=0.0) / PHYSICS_DT_S
-        f = np.maximum(f * (1.0 + eff["contact_damping"]["damping_s_per_m"] * xd), 0.0)
+        f = f * (1.0 + p["damping_s_per_m"] * xd)
+        if "linear_n_s_per_m" in p:  # the extended form's viscous part, in contact only
+            f = f + np.where(x > 0.0, p["linear_n_s_per_m"] * xd, 0.0)
+        f = np.maximum(f, 0.0)
     if "tissue_relaxation" in eff:
         p = eff["tissue_relaxation"]
         df = np.diff(f, prepend=0.0)
