@@ -11,7 +11,7 @@ from huey.exceptions import TaskLockedException
 
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
-from app.jobs.recovery import ORPHAN_MESSAGE, recover_orphaned_runs
+from app.jobs.recovery import LOST_TASK_MESSAGE, ORPHAN_MESSAGE, pending_work, recover_orphaned_runs
 from app.jobs.system import make_job_system
 from app.settings import get_settings
 from app.storage import repository as repo
@@ -73,6 +73,50 @@ def test_recovered_runs_can_be_requeued_and_complete(factory) -> None:
         latest = cj.latest_attempts(cj.all_runs(s, cid))
         assert [r.status for r in latest] == ["done", "done"]
         assert repo.get_campaign(s, cid).status == "done"
+
+
+def _drain(huey) -> None:
+    """Execute queued tasks as a worker would, until none is left."""
+    while (task := huey.dequeue()) is not None:
+        huey.execute(task)
+
+
+def test_queued_runs_whose_task_was_lost_are_queued_again_and_complete(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=False), factory)
+    with factory() as s:
+        cid = cj.create_campaign(s, REQ).id
+    cj.queue_campaign(system, cid)
+    with factory() as s:
+        ids = {r.id for r in repo.list_runs(s, campaign_id=cid).items}
+    assert pending_work(system)[0] == ids
+    # nothing lost: nothing queued twice
+    assert recover_orphaned_runs(system).requeued_run_ids == ()
+    assert len(system.huey.pending()) == 1
+    system.huey.flush()  # a worker took the task and died before it started the runs
+    assert pending_work(system)[0] == set()
+    recovery = recover_orphaned_runs(system)
+    assert set(recovery.requeued_run_ids) == ids
+    assert pending_work(system)[0] == ids
+    with factory() as s:
+        assert all(LOST_TASK_MESSAGE in repo.get_run(s, i).log for i in ids)
+    _drain(system.huey)
+    with factory() as s:
+        assert {r.status for r in repo.list_runs(s, campaign_id=cid).items} == {"done"}
+        assert repo.get_campaign(s, cid).status == "done"
+
+
+def test_a_training_stage_whose_task_was_lost_is_queued_again(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=False), factory)
+    req = CampaignRequest(name="paper", preset=cj.PRESET_PAPER, repetitions=1, hold_s=1.0)
+    with factory() as s:
+        cid = cj.create_campaign(s, req).id
+        assert repo.set_campaign_status_if(s, cid, ["created"], "training") is not None
+    recovery = recover_orphaned_runs(system)
+    assert recovery.retrained_campaign_ids == (cid,)
+    assert pending_work(system)[1] == {cid}
+    # its task is queued now: a second start queues nothing more
+    assert recover_orphaned_runs(system).retrained_campaign_ids == ()
+    assert len(system.huey.pending()) == 1
 
 
 def test_the_web_app_recovers_at_start_when_asked(tmp_path: Path) -> None:

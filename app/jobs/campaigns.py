@@ -407,7 +407,7 @@ def cancel_requested(session: Session, run_id: int) -> bool:
 # --- moving between stages -------------------------------------------------------------------
 
 
-def _batches(system: JobSystem, runs: Sequence[Run]) -> list[list[int]]:
+def task_batches(system: JobSystem, runs: Sequence[Run]) -> list[list[int]]:
     """Split queued runs into task batches: physical one by one, simulated up to the batch size
     grouped by (phase, speed) so each batch is one twin call."""
     groups: dict[tuple[Any, ...], list[int]] = {}
@@ -434,7 +434,7 @@ def _enter_stage(system: JobSystem, campaign: Campaign, stage: dict[str, str]) -
     if not runs:
         advance_campaign(system, campaign.id)
         return
-    for batch in _batches(system, runs):
+    for batch in task_batches(system, runs):
         system.enqueue_runs(batch)
 
 
@@ -648,7 +648,7 @@ def requeue(system: JobSystem, campaign_id: int, run_ids: Sequence[int] | None =
     i = stage_index(campaign)
     if i is not None and stages[i]["kind"] == "runs":
         current = [r for r in new_runs if r.conditions.get("phase") == stages[i]["phase"]]
-        for batch in _batches(system, current):
+        for batch in task_batches(system, current):
             system.enqueue_runs(batch)
     return new_runs
 

@@ -1,11 +1,20 @@
-"""Recovery when a worker starts: runs left ``running`` by a worker that died, and stale cell locks.
+"""Recovery when a worker starts: runs left ``running`` by a worker that died, work whose
+queue task was lost, and stale cell locks.
 
 A worker that is killed (power cut, OOM, ``kill -9``) mid-run leaves its run ``running`` for ever
 and, for a physical run, its cell's huey lock held, so that no later run on that cell would
 start. The arm itself is safe — every ``speedj`` carries ``t`` ≤ 3 cycles and the controller
 halts it — but the records are not. :func:`recover_orphaned_runs` marks such runs
 ``interrupted`` (with a log line saying why), releases their cells' locks and lets their
-campaigns move on. Only call it where no other worker can be executing runs of the same
+campaigns move on.
+
+A worker killed after it took a task off the queue but before it marked the run ``running``
+(or mid-training) loses that task: its runs stay ``queued`` and its campaign in its stage for
+ever. :func:`recover_orphaned_runs` therefore also re-enqueues every ``queued`` run of a
+campaign's active stage that no queued or scheduled task carries (it never started, so this is
+not a retry), re-enqueues a training stage whose task is gone, and advances every active
+campaign (one whose stage has nothing left to do moves on or fails, instead of staying
+``running``). Only call it where no other worker can be executing runs of the same
 database: ``driftguard serve`` (its embedded worker is the only one) does by default;
 ``driftguard worker --recover`` does when asked.
 """
@@ -34,10 +43,72 @@ class Recovery:
 
     interrupted_run_ids: tuple[int, ...]
     released_locks: tuple[str, ...]
+    #: ``queued`` runs of an active stage that no task carried, queued again
+    requeued_run_ids: tuple[int, ...] = ()
+    #: campaigns in their training stage without a training task, whose training was queued
+    retrained_campaign_ids: tuple[int, ...] = ()
+
+
+LOST_TASK_MESSAGE = (
+    "queued again when a worker started: no queued task carried this run (a worker took it "
+    "and stopped before starting the run)"
+)
+
+
+def pending_work(system: JobSystem) -> tuple[set[int], set[int]]:
+    """(run ids, training campaign ids) that the queue's queued or scheduled tasks carry."""
+    runs: set[int] = set()
+    trainings: set[int] = set()
+    for task in [*system.huey.pending(), *system.huey.scheduled()]:
+        if task.name == "driftguard.execute_runs" and task.args:
+            runs.update(int(i) for i in task.args[0])
+        elif task.name == "driftguard.train_model" and task.args:
+            trainings.add(int(task.args[0]))
+    return runs, trainings
+
+
+def _active_campaigns(s) -> list:
+    out, offset = [], 0
+    while True:
+        page = repo.list_campaigns(s, limit=500, offset=offset)
+        out += [c for c in page.items if campaign_jobs.stage_index(c) is not None]
+        offset += len(page.items)
+        if not page.items or offset >= page.total:
+            return out
+
+
+def _requeue_lost_work(system: JobSystem) -> tuple[list[int], list[int], list[int]]:
+    """Queue again what no task carries: (run ids, training campaign ids, active campaigns)."""
+    queued_runs, queued_trainings = pending_work(system)
+    lost_runs: list = []
+    retrain: list[int] = []
+    with system.session_factory() as s:
+        active = _active_campaigns(s)
+        for c in active:
+            stage = campaign_jobs.stages_of(c)[campaign_jobs.stage_index(c)]
+            if stage["kind"] == "train":
+                if (c.model_id is None or "gains" not in c.config) and c.id not in queued_trainings:
+                    retrain.append(c.id)
+                continue
+            lost_runs += [
+                r
+                for r in campaign_jobs.latest_attempts(campaign_jobs.all_runs(s, c.id))
+                if r.conditions.get("phase") == stage["phase"]
+                and r.status == "queued"
+                and r.id not in queued_runs
+            ]
+        for r in lost_runs:
+            repo.append_run_log(s, r.id, LOST_TASK_MESSAGE)
+    for batch in campaign_jobs.task_batches(system, lost_runs):
+        system.enqueue_runs(batch)
+    for cid in retrain:
+        system.enqueue_training(cid)
+    return [r.id for r in lost_runs], retrain, [c.id for c in active]
 
 
 def recover_orphaned_runs(system: JobSystem) -> Recovery:
-    """Mark every ``running`` run ``interrupted``, release the cell locks, advance campaigns."""
+    """Mark every ``running`` run ``interrupted``, release the cell locks, queue again the
+    work whose task was lost, advance campaigns."""
     interrupted: list[int] = []
     campaigns: set[int] = set()
     cells: set[str] = set()
@@ -63,9 +134,12 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
         robots = repo.list_devices(s, kind="robot", limit=500, offset=0).items
         cells.update(f"robot-{d.id}" for d in robots)
     released = system.huey.flush_locks(*(f"cell:{c}" for c in sorted(cells)))
-    for cid in sorted(campaigns):
+    requeued, retrained, active = _requeue_lost_work(system)
+    for cid in sorted(campaigns | set(active)):
         campaign_jobs.advance_campaign(system, cid)
-    if interrupted or released:
-        log.warning("recovered %d orphaned run(s) %s; released lock(s) %s",
-                    len(interrupted), interrupted, sorted(released))  # fmt: skip
-    return Recovery(tuple(interrupted), tuple(sorted(released)))
+    if interrupted or released or requeued or retrained:
+        log.warning("recovered %d orphaned run(s) %s; released lock(s) %s; queued again "
+                    "%d run(s) %s and training of campaign(s) %s whose task was lost",
+                    len(interrupted), interrupted, sorted(released), len(requeued), requeued,
+                    retrained)  # fmt: skip
+    return Recovery(tuple(interrupted), tuple(sorted(released)), tuple(requeued), tuple(retrained))
