@@ -68,7 +68,16 @@ def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
     r = client.post("/api/v1/campaigns", json={"name": "c", **SHORT, "drifts_ma_s": [0.0]})
     assert r.status_code == 201 and r.json()["status"] == "created"
     cid = r.json()["id"]
-    assert client.get(f"/api/v1/campaigns/{cid}").json()["name"] == "c"
+    assert r.headers["location"] == f"/api/v1/campaigns/{cid}"
+    assert client.get(r.headers["location"]).json()["name"] == "c"
+    # status filters take the known values only
+    assert client.get("/api/v1/campaigns?status=created").json()["total"] == 1
+    assert client.get("/api/v1/campaigns?status=done").json()["total"] == 0
+    _problem(client.get("/api/v1/campaigns?status=bogus"), 422, "query.status")
+    assert client.get(f"/api/v1/campaigns/{cid}/runs?status=queued").json()["total"] == 1
+    _problem(client.get(f"/api/v1/campaigns/{cid}/runs?status=finished"), 422, "query.status")
+    assert client.get("/api/v1/runs?status=queued").json()["total"] == 1
+    _problem(client.get("/api/v1/runs?status=bogus"), 422, "query.status")
     page = client.get("/api/v1/campaigns?limit=1&offset=0").json()
     assert page["total"] == 1 and page["limit"] == 1 and len(page["items"]) == 1
     assert client.get(f"/api/v1/campaigns/{cid}/progress").json()["counts"]["queued"] == 1

@@ -77,6 +77,13 @@ PAPER_STAGES: tuple[dict[str, str], ...] = (
 CUSTOM_STAGES: tuple[dict[str, str], ...] = (
     {"name": "runs", "kind": "runs", "phase": "main", "status": "running"},
 )
+#: Every status a campaign can have (created, each stage's, cancelling, the final ones).
+CAMPAIGN_STATUSES: tuple[str, ...] = (
+    "created",
+    *dict.fromkeys(st["status"] for st in (*PAPER_STAGES, *CUSTOM_STAGES)),
+    "cancelling",
+    *FINAL_CAMPAIGN_STATUSES,
+)
 
 
 class PlanError(ValueError):

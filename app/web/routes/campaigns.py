@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, status
+from fastapi import APIRouter, Query, Response, status
 
 from app.analysis.iso15066 import LIMIT_TABLE
 from app.analysis.validity import verdict_view
@@ -12,6 +12,7 @@ from app.jobs import campaigns as cj
 from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
 from app.storage import repository as repo
+from app.storage.models import RUN_STATUSES
 from app.web import summaries
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
@@ -24,17 +25,26 @@ from app.web.schemas import (
     RunOut,
 )
 
+#: ``?status=`` filters: one of the known values, else a 422 naming ``query.status``
+RunStatusQuery = Annotated[Literal[RUN_STATUSES] | None, Query(alias="status")]  # type: ignore[valid-type]
+CampaignStatusQuery = Annotated[
+    Literal[cj.CAMPAIGN_STATUSES] | None,  # type: ignore[valid-type]
+    Query(alias="status"),
+]
+
 router = APIRouter(prefix="/campaigns", tags=["campaigns"])
 
 
 @router.post("", response_model=CampaignOut, status_code=status.HTTP_201_CREATED)
 def create_campaign(
-    body: CampaignIn, session: SessionDep, jobs: JobsDep, user: CurrentUser
+    body: CampaignIn, session: SessionDep, jobs: JobsDep, user: CurrentUser, response: Response
 ) -> CampaignOut:
-    """Create a campaign with its runs (status ``created``); ``queue: true`` also queues it."""
+    """Create a campaign with its runs (status ``created``); ``queue: true`` also queues it.
+    The ``Location`` header names the new campaign."""
     campaign = cj.create_campaign(session, body.to_request())
     if body.queue:
         campaign = cj.queue_campaign(jobs, campaign.id)
+    response.headers["Location"] = f"/api/v1/campaigns/{campaign.id}"
     return CampaignOut.of(campaign)
 
 
@@ -43,7 +53,7 @@ def list_campaigns(
     session: SessionDep,
     page: PageDep,
     user: CurrentUser,
-    status_: Annotated[str | None, Query(alias="status")] = None,
+    status_: CampaignStatusQuery = None,
 ) -> PageOut[CampaignOut]:
     """Campaigns, newest first."""
     p = repo.list_campaigns(session, status=status_, limit=page.limit, offset=page.offset)
@@ -69,7 +79,7 @@ def campaign_runs(
     session: SessionDep,
     page: PageDep,
     user: CurrentUser,
-    status_: Annotated[str | None, Query(alias="status")] = None,
+    status_: RunStatusQuery = None,
 ) -> PageOut[RunOut]:
     """The campaign's runs in order (every attempt)."""
     repo.get_campaign(session, campaign_id)

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query
 
 from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
 from app.storage import repository as repo
+from app.storage.models import RUN_STATUSES
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
 from app.web.schemas import PageOut, RunOut
+
+#: ``?status=`` filters: one of the known values, else a 422 naming ``query.status``
+RunStatusQuery = Annotated[Literal[RUN_STATUSES] | None, Query(alias="status")]  # type: ignore[valid-type]
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 
@@ -22,9 +26,9 @@ def list_runs(
     page: PageDep,
     user: CurrentUser,
     campaign_id: Annotated[int | None, Query(ge=1)] = None,
-    status_: Annotated[str | None, Query(alias="status")] = None,
+    status_: RunStatusQuery = None,
 ) -> PageOut[RunOut]:
-    """Runs by campaign and index, optionally filtered."""
+    """Runs by campaign and index, optionally filtered (an unknown ``status`` is a 422)."""
     p = repo.list_runs(
         session, campaign_id=campaign_id, status=status_, limit=page.limit, offset=page.offset
     )
