@@ -30,6 +30,10 @@ from app.web.app import create_app
 
 pytestmark = pytest.mark.timeout(120)
 
+#: a joint window (required on a real robot) and a real robot's config that has one
+WINDOW = {"q_window_rad": [[-1.0, 1.0]] * 6}
+REAL_UR = {"host": "192.168.10.2", "limits": WINDOW}
+
 
 # --- stored configs ------------------------------------------------------------------------
 
@@ -74,12 +78,34 @@ def test_stored_configs_build_the_typed_driver_configs() -> None:
         ("fake-ur", {"faults": {"explode": True}}, "config.faults: unknown key(s) 'explode'"),
         ("fake-ur", {"q0_rad": [0.0, 1.0]}, "config.q0_rad"),
         ("kuka", {}, "robot backend 'kuka'"),
+        # beyond the UR10's rating (base 120 °/s, elbow 180 °/s) or without a joint window
+        ("fake-ur", {"limits": {"max_speed_rad_s": 1000}}, "config.limits.max_speed_rad_s[0]"),
+        (
+            "ur",
+            {"host": "x", "limits": {"max_speed_rad_s": [0.1, 0.1, 3.5, 0.1, 0.1, 0.1],
+                                     "q_window_rad": [[-1, 1]] * 6}},
+            "max_speed_rad_s[2]: joint 3 at 3.5 rad/s (200.5 °/s) exceeds the UR10's rated",
+        ),
+        ("ur", {"host": "x"}, "config.limits.q_window_rad: required on a real robot"),
+        (
+            "fake-ur",
+            {"limits": {"q_window_rad": [[-7, 1]] + [[-1, 1]] * 5}},
+            "config.limits.q_window_rad[0]",
+        ),
     ],
-)
+)  # fmt: skip
 def test_bad_robot_configs_are_refused_naming_the_field(backend, config, named) -> None:
     with pytest.raises(DeviceConfigError) as info:
         robot_device(backend, config)
     assert named in str(info.value)
+
+
+def test_limits_at_the_rating_are_accepted() -> None:
+    rated = np.deg2rad([120.0, 120.0, 180.0, 180.0, 180.0, 180.0]).tolist()
+    fake = robot_device("fake-ur", {"limits": {"max_speed_rad_s": rated}})
+    np.testing.assert_allclose(fake.config.limits.max_speed_vector_rad_s, rated)
+    window = {"q_window_rad": [[-6.28, 6.28]] * 6}
+    assert robot_device("ur", {"host": "x", "limits": window}).config.limits.q_window_rad
 
 
 def test_bad_sensor_config_is_refused() -> None:
@@ -99,7 +125,11 @@ def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path
         assert r.headers["content-type"].startswith("application/problem+json")
         assert "config.host: Field required" in r.json()["detail"]
         assert client.get("/api/v1/devices").json()["total"] == 0  # nothing stored
-        good = {**bad, "config": {"host": "192.168.10.2", "model": "cb3"}}
+        fast = {"host": "192.168.10.2", "limits": {"max_speed_rad_s": 1000, **WINDOW}}
+        r = client.post("/api/v1/devices", json={**bad, "config": fast})
+        assert r.status_code == 422 and "max_speed_rad_s[0]" in r.json()["detail"]
+        assert client.get("/api/v1/devices").json()["total"] == 0
+        good = {**bad, "config": {"host": "192.168.10.2", "model": "cb3", "limits": WINDOW}}
         assert client.post("/api/v1/devices", json=good).status_code == 201
 
 
@@ -279,8 +309,8 @@ def test_a_running_physical_run_offers_stop_the_robot(factory, tmp_path: Path) -
 @pytest.mark.parametrize(
     ("robot_backend", "robot_config", "sensor_backend", "field", "says"),
     [
-        ("ur", {"host": "192.168.10.2"}, None, "sensor_device_id", "needs a hardware sensor"),
-        ("ur", {"host": "192.168.10.2"}, "sim", "sensor_device_id", "got 'sim'"),
+        ("ur", REAL_UR, None, "sensor_device_id", "needs a hardware sensor"),
+        ("ur", REAL_UR, "sim", "sensor_device_id", "got 'sim'"),
         ("fake-ur", {}, "fdc2214", "sensor_device_id", "reads its own fake FDC2214 bridge"),
         ("ur", {"hots": "x"}, "fdc2214", "robot_device_id", "unknown key(s) 'hots'"),
     ],

@@ -243,6 +243,76 @@ def test_devices_calibrations_and_csv_upload(client: TestClient) -> None:
     assert run["conditions"]["calibration"]["calibration_id"] == cid
 
 
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("force_slope", 0.0), ("force_slope", -0.00052), ("force_slope", 0.5),
+     ("deformation_slope", 0.0)],
+)  # fmt: skip
+def test_an_implausible_calibration_is_refused_naming_the_slope(
+    client: TestClient, field: str, value: float
+) -> None:
+    """A force slope of 0 would store a 200 N collision as a pass at 0 N: refused, nothing
+    stored, and a campaign on the sensor keeps its last plausible calibration."""
+    dev = client.post(
+        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
+    ).json()
+    good = {
+        "name": "paper",
+        "force_slope": 0.00052,
+        "force_intercept": 20.56,
+        "deformation_slope": 3.67e-5,
+        "deformation_intercept": 11.13,
+    }
+    assert client.post(f"/api/v1/devices/{dev['id']}/calibrations", json=good).status_code == 201
+    body = _problem(
+        client.post(
+            f"/api/v1/devices/{dev['id']}/calibrations", json={**good, field: value, "name": "x"}
+        ),
+        422,
+        field,
+    )
+    assert body["field"] == f"body.{field}" and body["type"] == "/problems/implausible-calibration"
+    listed = client.get(f"/api/v1/devices/{dev['id']}/calibrations").json()
+    assert [c["name"] for c in listed["items"]] == ["paper"]
+
+
+def test_an_uploaded_calibration_with_a_falling_force_line_is_refused(client: TestClient) -> None:
+    dev = client.post(
+        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
+    ).json()
+    csv = "delta_counts,force_n,deformation_mm\n0,30,6\n19000,20,4\n38000,10,2\n57000,0,0\n"
+    body = _problem(
+        client.post(
+            f"/api/v1/devices/{dev['id']}/calibrations/upload",
+            files={"file": ("falling.csv", csv.encode(), "text/csv")},
+        ),
+        422,
+        "force_slope",
+    )
+    assert "accepted" in body["detail"]
+    assert client.get(f"/api/v1/devices/{dev['id']}/calibrations").json()["total"] == 0
+
+
+def test_a_server_error_names_a_request_id_not_the_exception(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A 500 body carries no exception text or server path; the log has both under its id."""
+    settings = get_settings(data_dir=tmp_path / "data")
+    upgrade_database(settings.database_url)
+    app = create_app(settings, immediate_queue=True)
+
+    @app.get("/api/v1/_boom")
+    def boom() -> None:
+        raise RuntimeError("cannot open /srv/driftguard/secret.db")
+
+    with TestClient(app, raise_server_exceptions=False) as c, caplog.at_level("ERROR"):
+        body = _problem(c.get("/api/v1/_boom"), 500)
+    assert "secret" not in body["detail"] and "RuntimeError" not in body["detail"]
+    assert body["request_id"] in body["detail"]
+    logged = [r for r in caplog.records if body["request_id"] in r.getMessage()]
+    assert logged and "secret.db" in str(logged[0].exc_info[1])
+
+
 def test_reports_are_pdfs(client: TestClient) -> None:
     cid = _done_campaign(client)["id"]
     rid = _runs(client, cid)[0]["id"]

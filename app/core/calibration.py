@@ -161,6 +161,56 @@ def _fit_fields(data: dict) -> dict:
     return out
 
 
+#: Force slope of the paper's device (§3.2), N/count; the centre of the plausible band.
+PAPER_FORCE_SLOPE_N_PER_COUNT = 0.00052
+#: Deformation slope of the paper's device (§3.2), mm/count.
+PAPER_DEFORMATION_SLOPE_MM_PER_COUNT = 3.67e-5
+#: A calibration's slopes must lie within this factor of the paper's (either way). The
+#: FDC2214's output is the ratio f_sensor/f_ref·2²⁸ (independent of RCOUNT), so another build
+#: of the surrogate changes the slope by its tank and foam, not by orders of magnitude; a slope
+#: of 0 (every force reads 0 N: any run passes) or of the wrong sign is no calibration at all.
+PLAUSIBLE_SLOPE_FACTOR = 20.0
+
+
+class ImplausibleCalibrationError(ValueError):
+    """A calibration whose fit cannot describe the biofidelic device; ``field`` names the value
+    (``force_slope`` or ``deformation_slope``)."""
+
+    def __init__(self, message: str, *, field: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+def check_plausible_slopes(
+    force_slope_n_per_count: float, deformation_slope_mm_per_count: float
+) -> None:
+    """Refuse a calibration whose slopes are not finite and positive or lie outside
+    :data:`PLAUSIBLE_SLOPE_FACTOR` of the paper's device (a calibration decides every verdict:
+    with force slope 0 a run that hit the forearm at 200 N is stored as a pass at 0 N).
+
+    Raises:
+        ImplausibleCalibrationError: naming the slope, its value and the accepted band.
+    """
+    for name, value, paper, unit in (
+        ("force_slope", force_slope_n_per_count, PAPER_FORCE_SLOPE_N_PER_COUNT, "N/count"),
+        (
+            "deformation_slope",
+            deformation_slope_mm_per_count,
+            PAPER_DEFORMATION_SLOPE_MM_PER_COUNT,
+            "mm/count",
+        ),
+    ):
+        lo, hi = paper / PLAUSIBLE_SLOPE_FACTOR, paper * PLAUSIBLE_SLOPE_FACTOR
+        v = float(value)
+        if not np.isfinite(v) or not lo <= v <= hi:
+            raise ImplausibleCalibrationError(
+                f"{name}: {v:g} {unit} is not a calibration of the biofidelic device "
+                f"(accepted: {lo:.3g}–{hi:.3g} {unit}, within ×{PLAUSIBLE_SLOPE_FACTOR:g} of the "
+                f"paper's {paper:g}; a slope ≤ 0 would read every contact as 0 N or less)",
+                field=name,
+            )
+
+
 #: The paper's published fits (§3.2): force = 0.00052·counts + 20.56 N, deformation =
 #: 3.67e-5·counts + 11.13 mm, R² 0.98 and 0.92. Kept as a named preset; note they are not
 #: consistent with the paper's own Fig. 10 (47 N ↔ 12.99 mm by these fits vs 8.47 mm reported).

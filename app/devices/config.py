@@ -19,6 +19,13 @@ URModel = Literal["cb3", "e-series"]
 UR_RATE_HZ: dict[str, float] = {"cb3": 125.0, "e-series": 500.0}
 """Controller (and maximum RTDE) rate per model, Hz."""
 
+UR10_RATED_JOINT_SPEED_DEG_S: tuple[float, ...] = (120.0, 120.0, 180.0, 180.0, 180.0, 180.0)
+"""The UR10's (CB3 and e-Series) rated joint speeds, °/s: base and shoulder 120, elbow and wrists
+180 (UR10 technical specifications; ``shared/reference/ur10_rtde_fdc2214.md``)."""
+
+#: Largest joint window a ``q_window_rad`` may name, rad: UR joints turn ±360°.
+UR_JOINT_RANGE_RAD = 2.0 * np.pi
+
 
 @dataclass(frozen=True)
 class SimRobotConfig:

@@ -22,10 +22,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from .base import RobotLimits
-from .config import FakeURRobotConfig, FDC2214SerialConfig, URRobotConfig
+from .config import (
+    UR10_RATED_JOINT_SPEED_DEG_S,
+    UR_JOINT_RANGE_RAD,
+    FakeURRobotConfig,
+    FDC2214SerialConfig,
+    URRobotConfig,
+)
 
 ROBOT_BACKENDS: dict[str, type] = {"ur": URRobotConfig, "fake-ur": FakeURRobotConfig}
 """Robot backends run through the run executor, by stored backend name."""
@@ -146,7 +153,41 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
     else:
         _check_keys(cfg, _fields(cls), f"{backend} device config")
         typed = _validate(cls, cfg, backend)
+    check_rated_limits(backend, typed.limits, real=backend == "ur")
     return RobotDevice(backend, typed, options.model_dump(exclude_unset=True))
+
+
+def check_rated_limits(backend: str, limits: RobotLimits, *, real: bool) -> None:
+    """Refuse limits beyond the UR10's rating: a joint speed above its rated speed
+    (:data:`~app.devices.config.UR10_RATED_JOINT_SPEED_DEG_S`), a joint window outside the
+    joints' ±360° or, on a real robot (``real``), no joint window at all (the executor stops the
+    arm when it leaves the window; without one nothing bounds where a run may drive it).
+
+    Raises:
+        DeviceConfigError: naming the field and joint, e.g.
+            ``config.limits.max_speed_rad_s[1]``.
+    """
+    speeds = limits.max_speed_vector_rad_s
+    rated = np.deg2rad(np.asarray(UR10_RATED_JOINT_SPEED_DEG_S))
+    for j in np.flatnonzero(speeds > rated * (1.0 + 1e-9)):
+        raise DeviceConfigError(
+            f"{backend} device config.limits.max_speed_rad_s[{j}]: joint {j + 1} at "
+            f"{speeds[j]:g} rad/s ({np.rad2deg(speeds[j]):.1f} °/s) exceeds the UR10's rated "
+            f"{rated[j]:.4f} rad/s ({UR10_RATED_JOINT_SPEED_DEG_S[j]:g} °/s)"
+        )
+    if limits.q_window_rad is None:
+        if real:
+            raise DeviceConfigError(
+                f"{backend} device config.limits.q_window_rad: required on a real robot — 6 "
+                f"(low, high) pairs in rad; the executor stops the arm when it leaves them"
+            )
+        return
+    window = np.asarray(limits.q_window_rad, float)
+    for j in np.flatnonzero(np.any(np.abs(window) > UR_JOINT_RANGE_RAD, axis=1)):
+        raise DeviceConfigError(
+            f"{backend} device config.limits.q_window_rad[{j}]: {window[j].tolist()} rad lies "
+            f"outside joint {j + 1}'s range ±{UR_JOINT_RANGE_RAD:.4f} rad (±360°)"
+        )
 
 
 def sensor_config(backend: str, config: Mapping[str, Any] | None) -> Any:

@@ -23,6 +23,7 @@ from sqlalchemy import Select, delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.core.calibration import check_plausible_slopes
 from app.storage import series_codec
 from app.storage.errors import (
     IllegalTransitionError,
@@ -349,7 +350,12 @@ def create_calibration(
 
     Units: force slope N/count, intercept N; deformation slope mm/count, intercept mm (both vs
     Δcounts); R² dimensionless (None/NaN = unknown). ``date`` is an ISO date string.
+
+    Raises:
+        ImplausibleCalibrationError: a slope outside the device's plausible band (nothing is
+            written; :func:`app.core.calibration.check_plausible_slopes`).
     """
+    check_plausible_slopes(force_slope, deformation_slope)
 
     def work() -> Calibration:
         _get_row(session, DeviceRow, device_id, "device")

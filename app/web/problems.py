@@ -9,6 +9,7 @@ request path). Extensions: ``errors`` — a list of ``{"field", "message"}`` (va
 from __future__ import annotations
 
 import logging
+import uuid
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -18,6 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.analysis.calibration_fit import CalibrationDataError
 from app.bundles import BundleError
+from app.core.calibration import ImplausibleCalibrationError
 from app.jobs.campaigns import CampaignStateError, PlanError
 from app.storage.errors import IllegalTransitionError, NotFoundError, StorageError
 
@@ -134,10 +136,35 @@ async def _calibration(request: Request, exc: CalibrationDataError) -> JSONRespo
     )
 
 
-async def _internal(request: Request, exc: Exception) -> JSONResponse:
-    log.exception("unhandled error on %s", request.url.path)
+async def _implausible_calibration(
+    request: Request, exc: ImplausibleCalibrationError
+) -> JSONResponse:
+    field = f"body.{exc.field}"
     return problem_response(
-        request, 500, "internal-error", "Internal server error", f"{type(exc).__name__}: {exc}"
+        request,
+        422,
+        "implausible-calibration",
+        "Implausible calibration",
+        str(exc),
+        field=field,
+        errors=[{"field": field, "message": str(exc)}],
+    )
+
+
+async def _internal(request: Request, exc: Exception) -> JSONResponse:
+    # the exception's text can carry server paths and SQL: it goes to the log under a request
+    # id, the client gets only the id
+    request_id = uuid.uuid4().hex[:12]
+    log.error(
+        "unhandled error %s on %s %s", request_id, request.method, request.url.path, exc_info=exc
+    )
+    return problem_response(
+        request,
+        500,
+        "internal-error",
+        "Internal server error",
+        f"an internal error occurred; the server log has it under request id {request_id}",
+        request_id=request_id,
     )
 
 
@@ -150,6 +177,7 @@ def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(PlanError, _plan)  # type: ignore[arg-type]
     app.add_exception_handler(BundleError, _bundle)  # type: ignore[arg-type]
     app.add_exception_handler(CalibrationDataError, _calibration)  # type: ignore[arg-type]
+    app.add_exception_handler(ImplausibleCalibrationError, _implausible_calibration)  # type: ignore[arg-type]
     for exc_type in (CampaignStateError, IllegalTransitionError, StorageError):
         app.add_exception_handler(exc_type, _conflict)
     app.add_exception_handler(Exception, _internal)

@@ -14,12 +14,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from app.devices.config import UR10_RATED_JOINT_SPEED_DEG_S
+
 _PAPER_POSE_DEG = (0.0, -162.73, 55.77, -166.63, -90.0, 0.0)
 PAPER_POSE_Q_RAD: np.ndarray = np.deg2rad(np.array(_PAPER_POSE_DEG))
 """The paper's pose q = [0, −162.73°, 55.77°, −166.63°, −90°, 0°] in rad (read-only array)."""
 PAPER_POSE_Q_RAD.flags.writeable = False
 
-UR10_MAX_JOINT_SPEED_RAD_S: np.ndarray = np.deg2rad(np.array([120, 120, 180, 180, 180, 180.0]))
+UR10_MAX_JOINT_SPEED_RAD_S: np.ndarray = np.deg2rad(np.array(UR10_RATED_JOINT_SPEED_DEG_S))
 """UR10 joint speed limits (base, shoulder 120 °/s; elbow, wrists 180 °/s) in rad/s."""
 UR10_MAX_JOINT_SPEED_RAD_S.flags.writeable = False
 

@@ -10,6 +10,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, Request, UploadFile
 
 from app.analysis.calibration_fit import CalibrationDataError
+from app.core.calibration import ImplausibleCalibrationError
 from app.storage import repository as repo
 from app.storage.records import Calibration
 from app.web.deps import CurrentUser, SessionDep
@@ -128,7 +129,7 @@ def device_upload_calibration(
             upload_calibration(
                 device_id, session, user, file=file, name=name.strip() or None, date=date.strip()
             )
-        except CalibrationDataError as exc:
+        except (CalibrationDataError, ImplausibleCalibrationError) as exc:
             errors["file"] = str(exc)
         except ApiProblem as exc:
             errors["file"] = exc.detail
