@@ -573,20 +573,7 @@ class TwinFit:
             self.extended,
             fixed,
         )
-        x0 = self._start(prob, init or {})
-        lo, hi = prob.bounds()
-        z0 = np.clip(prob.to_internal(x0), lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
-        sol = least_squares(
-            prob.residuals,
-            z0,
-            jac=lambda z: prob.jacobian(z),
-            bounds=(lo, hi),
-            loss=self.loss,
-            f_scale=self.f_scale,
-            x_scale="jac",
-            max_nfev=self.max_nfev,
-            method="trf",
-        )
+        sol = self._solve(prob, self._start(prob, init or {}), self.max_nfev)
         values = prob.to_values(sol.x)
         self.problem_ = prob
         self.success_ = bool(sol.success)
@@ -607,6 +594,23 @@ class TwinFit:
         self.prediction_ = prob.predict(values)
         self.residuals_ = prob.residual_blocks(values)
         return self
+
+    def _solve(self, prob: _Problem, x0: np.ndarray, max_nfev: int):
+        """``least_squares`` (TRF, this fit's loss) on ``prob`` from the values ``x0``, nudged
+        inside the bounds."""
+        lo, hi = prob.bounds()
+        z0 = np.clip(prob.to_internal(x0), lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
+        return least_squares(
+            prob.residuals,
+            z0,
+            jac=lambda z: prob.jacobian(z),
+            bounds=(lo, hi),
+            loss=self.loss,
+            f_scale=self.f_scale,
+            x_scale="jac",
+            max_nfev=max_nfev,
+            method="trf",
+        )
 
     def _freeze(self, specs, fixed: dict, init: Mapping, n_runs: int):
         """Move the ``frozen`` baseline parameters to ``fixed`` at their ``init`` values:
@@ -712,24 +716,11 @@ class TwinFit:
         if not per:
             return base, 0.0
         held = {k: v for k, v in base.items() if k not in {s.name for s in per}}
-        prob = _Problem(runs, per, (), noise, (1.0, 1.0), (), {**fixed, **held})
+        gain = (held["sensor_gain_counts_per_n"], 1.0)
+        prob = _Problem(runs, per, (), noise, gain, (), {**fixed, **held})
         prob.terms_fixed = list(terms)
-        prob.gain_prior = (held["sensor_gain_counts_per_n"], 1.0)
-        lo, hi = prob.bounds()
         x0 = np.array([float(np.clip(s.init, s.low, s.high)) for _, s, _ in prob.entries])
-        z0 = np.clip(prob.to_internal(x0), lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
-        sol = least_squares(
-            prob.residuals,
-            z0,
-            jac=lambda z: prob.jacobian(z),
-            bounds=(lo, hi),
-            loss=self.loss,
-            f_scale=self.f_scale,
-            x_scale="jac",
-            max_nfev=HELD_OUT_NUISANCE_NFEV,
-            method="trf",
-        )
-        values = prob.to_values(sol.x)
+        values = prob.to_values(self._solve(prob, x0, HELD_OUT_NUISANCE_NFEV).x)
         fitted, _ = prob.unpack(values)
         prior = 0.5 * float(np.sum(prob.prior_residuals(values) ** 2))
         return fitted, prior
