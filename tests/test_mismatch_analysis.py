@@ -179,6 +179,26 @@ def test_clean_case_says_none(clean):
         assert d["rms_after"][ch] / d["noise_floor"][ch] < 1.1
 
 
+def test_a_small_ripple_inside_the_noise_gate_is_still_named():
+    """0.5 N·m of cogging lifts the current's RMS only to ≈ 1.04× its noise (inside the 1.1×
+    gate) but over 10⁴ samples that is a χ² excess of hundreds: by default it is named, with a
+    held-out gain and a warning; the strict gate calls the same case none."""
+    from app.core.effects_library import CoggingRipple
+
+    plant = PlantParams(**{**vars(PLANT), "current_noise_a": 0.02})
+    bundles = simulate_case(plant, SPEEDS, DRIFTS, seed=3, effects=[CoggingRipple(0.5, 0.0, 248)])
+    runs = [run_data_from_bundle(b) for b in bundles]
+    d = MismatchAnalyser().fit(runs).to_dict()
+    assert d["within_noise"]
+    assert max(d["rms_before"][c] / d["noise_floor"][c] for c in CHANNELS) < 1.1
+    assert [e["id"] for e in d["effects"]] == ["cogging_ripple"]
+    assert d["effects"][0]["held_out_gain"] > 0
+    assert d["effects"][0]["magnitude"] == pytest.approx(0.5, rel=0.2)
+    assert any("within 1.1× its noise" in w for w in d["warnings"])
+    strict = MismatchAnalyser(screen_within_noise=False).fit(runs).to_dict()
+    assert strict["verdict"] == "none" and strict["effects"] == []
+
+
 def test_prony_relaxation_is_named_and_located_in_the_sensor_hold(prony):
     _, a = prony
     d = a.to_dict()

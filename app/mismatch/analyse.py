@@ -6,7 +6,12 @@
    parameters (plain least squares from data-driven starts under each baseline preset when
    ``preset="auto"``, the lower BIC kept, then the robust loss; noise levels first from the
    data, then from the baseline residuals, and a refit with those). A case whose every channel
-   is within ``null_rms_ratio`` × its noise is ``none`` without trying candidates.
+   is within ``null_rms_ratio`` × its noise is *within the noise gate*: with
+   ``screen_within_noise=False`` it is ``none`` without trying candidates; by default its
+   significant cells are still explained, but an effect must then lower the held-out cost (no
+   ``strong_bic`` waiver) and nothing found leaves it ``none``, never ``unexplained``. (An RMS
+   5 % above the noise over 10⁴ samples is a χ² excess of ≈ 1,000, seven standard deviations:
+   on the benchmarks the strict gate called real damping, ripple and Stribeck terms ``none``.)
 2. **Locate**: :func:`~app.mismatch.locate.locate` on the baseline residuals. Without a cell
    above ``cell_threshold`` the verdict is ``none`` (no candidate is tried).
 3. **Explain**: greedy forward selection, up to ``max_effects``. Each round refits the current
@@ -107,6 +112,7 @@ class MismatchAnalyser:
         min_cell_reduction: float = 0.15,
         preset: str = "auto",
         null_rms_ratio: float = 1.1,
+        screen_within_noise: bool = True,
         backward: bool = True,
         screen_frozen: Sequence[str] = (),
     ):
@@ -114,6 +120,7 @@ class MismatchAnalyser:
         self.screen_frozen = tuple(screen_frozen)
         self.preset = preset
         self.null_rms_ratio = null_rms_ratio
+        self.screen_within_noise = screen_within_noise
         self.candidates = candidates
         self.max_effects = max_effects
         self.cell_threshold = cell_threshold
@@ -185,8 +192,10 @@ class MismatchAnalyser:
         self.within_noise_ = all(
             rms0[ch] <= self.null_rms_ratio * self.noise_[ch] for ch in CHANNELS
         )
-        if self.within_noise_:
+        if self.within_noise_ and not self.screen_within_noise:
             significant = []  # every channel at the noise: nothing to explain
+        # within the gate an effect must predict unseen runs better: no waiver for a strong fit
+        strong_bic = np.inf if self.within_noise_ else self.strong_bic
         while significant and len(selected) < self.max_effects:
             # (id, refinement of a selected effect, candidate's extended list)
             options = [(c, False, extended) for c in self.candidates if c not in selected]
@@ -287,7 +296,7 @@ class MismatchAnalyser:
                     gain_ho = self._held_out(fold_fits, folds) - self._held_out(cand_folds, folds)
                     sc["held_out_gain"] = float(gain_ho)
                     # a missing second effect can spoil the held-out test of a strong first one
-                    ok = gain_ho > 0 or sc["delta_bic"] > self.strong_bic
+                    ok = gain_ho > 0 or sc["delta_bic"] > strong_bic
                     if ok:
                         fold_fits = cand_folds
                 for rec in record:
@@ -594,6 +603,8 @@ class MismatchAnalyser:
                 "delta_bic": self.delta_bic_threshold,
                 "min_cell_reduction": self.min_cell_reduction,
                 "min_relative_bic": self.min_relative_bic,
+                "null_rms_ratio": self.null_rms_ratio,
+                "screen_within_noise": self.screen_within_noise,
             },
             "runs": [r.name for r in self.runs_],
             "seconds": self.seconds_,
@@ -603,11 +614,22 @@ class MismatchAnalyser:
                 "action can be mistaken for an effect"
                 for r in self.runs_
                 if r.commands_unknown
-            ],
+            ]
+            + self._gate_warnings(),
         }
         if overlays:
             out["overlays"] = self.overlays()
         return out
+
+    def _gate_warnings(self) -> list[str]:
+        if not (self.within_noise_ and self.effects_):
+            return []
+        return [
+            f"every channel's RMS is within {self.null_rms_ratio:g}× its noise, yet "
+            f"{', '.join(self.effects_)} explain(s) located residuals (cell z ≥ "
+            f"{self.cell_threshold:g}) and lower(s) the cost on held-out runs: the verdict is "
+            "explained, not none (a small effect over many samples)"
+        ]
 
     def overlays(self, step: int = 5) -> list[dict]:
         """Per run: recording, baseline and final model (every ``step``-th sample)."""

@@ -421,7 +421,7 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
     classes = ["none", *CANDIDATE_IDS, "unexplained"]
     conf = np.zeros((len(classes) - 1, len(classes)), int)
     single_ok, pair_ok, null_fd, errs, ratios, extra = [], [], [], [], [], []
-    gated = 0  # effect cases the 1.1×-noise gate called none (the baseline absorbed them)
+    gated = 0  # effect cases called none inside the 1.1×-noise gate (the baseline absorbed them)
     per_effect: dict[str, list[bool]] = {}
     per_form: dict[str, list[bool]] = {"fitter": [], "alternative": []}
     for lab in labels:
@@ -495,9 +495,11 @@ def score(labels: Sequence[dict], results: dict[str, dict]) -> dict:
             "rms_after_over_noise_p90": "90th percentile over explained cases of "
             "max(current, sensor) RMS after / noise floor",
             "seconds_per_case": "wall time of one analysis (one core)",
-            "effect_cases_within_noise_gate": "single and pair cases called none because "
-            "every channel's RMS after the baseline fit is within 1.1× its noise (the "
-            "issue's rule): the baseline's parameters absorbed the concealed effects",
+            "effect_cases_within_noise_gate": "single and pair cases called none with "
+            "every channel's RMS after the baseline fit within 1.1× its noise: the baseline's "
+            "refit absorbed the concealed effects (with screen_within_noise, the default, a "
+            "case inside the gate is still explained where its located residual and the "
+            "held-out test support an effect)",
         },
     }
 
