@@ -191,6 +191,21 @@ def test_bundle_download_upload_round_trip_and_errors(client: TestClient) -> Non
         "body.campaign_id",
     )
     _problem(client.post("/api/v1/bundles"), 422, "body.file")
+    # recordings from elsewhere never join a campaign DriftGuard ran (its mean force and
+    # verdicts are evidence); they may join an imported one
+    forged = client.post(
+        "/api/v1/bundles",
+        files={"file": ("r.zip", z.content, "application/zip")},
+        data={"campaign_id": str(cid)},
+    )
+    assert "was run by DriftGuard" in _problem(forged, 422, "body.campaign_id")["detail"]
+    assert client.get("/api/v1/runs").json()["total"] == before
+    joined = client.post(
+        "/api/v1/bundles",
+        files={"file": ("r.zip", z.content, "application/zip")},
+        data={"campaign_id": str(up.json()["campaign"]["id"])},
+    )
+    assert joined.status_code == 201 and joined.json()["campaign"]["preset"] == "upload"
 
 
 def test_devices_calibrations_and_csv_upload(client: TestClient) -> None:

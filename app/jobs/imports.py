@@ -37,14 +37,28 @@ def import_bundles(
     name: str | None = None,
 ) -> tuple[Campaign, list[Run]]:
     """Store ``bundles`` as done runs of ``campaign_id`` (or of a new ``upload`` campaign), then
-    re-assess the campaign's verdicts with the repeatability its repeated runs show."""
+    re-assess the campaign's verdicts with the repeatability its repeated runs show.
+
+    Raises:
+        PlanError: ``campaign_id`` does not exist or names a campaign DriftGuard ran (imported
+            runs join only imported campaigns).
+    """
     if not bundles:
         raise PlanError("bundles", f"{source_file}: no run in the bundle")
     if campaign_id is not None:
         try:
-            repo.get_campaign(session, campaign_id)
+            target = repo.get_campaign(session, campaign_id)
         except NotFoundError:
             raise PlanError("campaign_id", f"campaign {campaign_id} does not exist") from None
+        if target.preset != PRESET_UPLOAD:
+            # a campaign DriftGuard ran is evidence of what it measured: recordings from
+            # elsewhere would change its verdicts and mean force unseen
+            raise PlanError(
+                "campaign_id",
+                f"campaign {campaign_id} was run by DriftGuard (preset {target.preset!r}); "
+                f"imported recordings join only an imported campaign (preset "
+                f"{PRESET_UPLOAD!r}) — leave campaign_id out to create one",
+            )
     items = []
     for b in bundles:
         spec = bundle_spec(b, source_file=source_file)
