@@ -225,3 +225,30 @@ def test_pdf_report_download(server: str, page) -> None:
     info.value.save_as(str(path))
     assert path.read_bytes()[:5] == b"%PDF-"
     assert errors == [], errors
+
+
+def test_api_docs_render_offline(server: str, page) -> None:
+    """/docs (Swagger UI) and /redoc draw the API from local files: every request that leaves
+    127.0.0.1 is refused, as on an air-gapped cell network. (ReDoc's bundle asks for its own
+    "powered by" logo image at cdn.redoc.ly; the page does not need it.)"""
+    pg, errors = page
+    outside: list[str] = []
+
+    def only_local(route) -> None:
+        if route.request.url.startswith(server):
+            route.continue_()
+        else:
+            if route.request.resource_type != "image":
+                outside.append(route.request.url)
+            route.abort()
+
+    pg.route("**/*", only_local)
+    pg.goto(server + "/docs")
+    pg.wait_for_selector(".swagger-ui .info .title", timeout=30_000)
+    assert "DriftGuard" in pg.locator(".swagger-ui .info .title").inner_text()
+    assert pg.locator(".opblock").count() > 20  # the operations are listed
+    _shot(pg, "docs")
+    pg.goto(server + "/redoc")
+    pg.wait_for_selector("h1", timeout=30_000)
+    assert "DriftGuard" in pg.locator("h1").first.inner_text()
+    assert outside == [] and errors == []

@@ -55,9 +55,22 @@ def _runs(client: TestClient, cid: int) -> list[dict]:
 
 def test_health_docs_and_assets(client: TestClient) -> None:
     assert client.get("/api/v1/health").json()["status"] == "ok"
-    assert client.get("/docs").status_code == 200
-    paths = client.get("/openapi.json").json()["paths"]
+    docs = client.get("/docs")
+    assert docs.status_code == 200 and "cdn.jsdelivr" not in docs.text
+    assert "/static-offline-docs/swagger-ui-bundle.js" in docs.text
+    assert client.get("/static-offline-docs/swagger-ui-bundle.js").status_code == 200
+    redoc = client.get("/redoc").text
+    assert "fonts.googleapis" not in redoc and "cdn.jsdelivr" not in redoc
+    doc = client.get("/openapi.json").json()
+    paths = doc["paths"]
     assert "/api/v1/campaigns" in paths and "/api/v1/bundles" in paths
+    # the errors the API really answers, as problem+json (not FastAPI's unused 422 schema)
+    cancel = paths["/api/v1/runs/{run_id}/cancel"]["post"]["responses"]
+    assert {"404", "409", "422", "500"} <= set(cancel)
+    assert "application/problem+json" in cancel["404"]["content"]
+    assert "413" in paths["/api/v1/bundles"]["post"]["responses"]
+    assert "404" not in paths["/api/v1/campaigns"]["get"]["responses"]
+    assert "HTTPValidationError" not in str(doc)
     js = client.get("/vendor/plotly.min.js")
     assert js.status_code == 200 and len(js.content) > 1_000_000
     htmx = client.get("/static/vendor/htmx.min.js")

@@ -2,7 +2,9 @@
 
 ``create_app(settings)`` builds a :class:`~app.web.runtime.WebRuntime` (engine, sessions, job
 system on the configured queue), installs the problem+json handlers, mounts ``/static`` and
-``/vendor/plotly.min.js``, and includes the REST API under ``/api/v1`` (OpenAPI at ``/docs``).
+``/vendor/plotly.min.js``, and includes the REST API under ``/api/v1`` (OpenAPI at
+``/openapi.json``, its errors as problem+json; Swagger UI at ``/docs`` and ReDoc at ``/redoc``
+from local files, so they work offline).
 Pages (Jinja2 + htmx) go in their own routers under :mod:`app.web.pages` and use
 ``app.state.templates`` (a :class:`Jinja2Templates` on ``templates/``).
 
@@ -18,11 +20,13 @@ from pathlib import Path
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
+from fastapi_offline import FastAPIOffline
 
 from app import __version__
 from app.jobs.queue import make_consumer
 from app.jobs.recovery import recover_orphaned_runs
 from app.settings import Settings, get_settings
+from app.web.openapi_problems import install_problem_openapi
 from app.web.pages import install_pages
 from app.web.problems import install_problem_handlers
 from app.web.routes import api_router
@@ -71,7 +75,8 @@ def create_app(
     """
     settings = settings or get_settings()
     runtime = make_runtime(settings, immediate_queue=immediate_queue)
-    app = FastAPI(
+    # /docs and /redoc from the package's local Swagger UI / ReDoc files, not a CDN
+    app = FastAPIOffline(
         title="DriftGuard",
         version=__version__,
         description="Collision-test validation of collaborative robots (ISO/TS 15066) with "
@@ -81,6 +86,7 @@ def create_app(
     app.state.runtime = runtime
     app.state.templates = Jinja2Templates(directory=str(TEMPLATES_DIR))
     install_problem_handlers(app)
+    install_problem_openapi(app)
     app.include_router(api_router())
     app.include_router(assets_router)
     install_pages(app)

@@ -1,0 +1,103 @@
+"""The OpenAPI document states the errors the API really answers, as problem+json.
+
+FastAPI lists only 200 and a 422 ``HTTPValidationError`` it never sends here (every error body
+is RFC 9457 problem+json, :mod:`app.web.problems`). :func:`install_problem_openapi` rewrites
+the generated document once: each operation lists 422 (bad input), 500 (internal error, a
+request id), 404 where its path names a resource (``{…_id}``), 409 where it changes state
+(POST/PUT/PATCH/DELETE: a campaign or run not in a state that allows it) and 413 where it takes
+an upload, each with the ``Problem`` schema under ``application/problem+json``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from app.web.problems import PROBLEM_JSON
+
+PROBLEM_SCHEMA: dict[str, Any] = {
+    "title": "Problem",
+    "type": "object",
+    "description": "RFC 9457 problem details (app.web.problems).",
+    "required": ["type", "title", "status", "detail", "instance"],
+    "properties": {
+        "type": {"type": "string", "description": "/problems/<slug>"},
+        "title": {"type": "string"},
+        "status": {"type": "integer"},
+        "detail": {"type": "string", "description": "names the field, file, line where known"},
+        "instance": {"type": "string", "description": "the request path"},
+        "field": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer"},
+        "column": {"type": "string"},
+        "request_id": {"type": "string"},
+        "errors": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"field": {"type": "string"}, "message": {"type": "string"}},
+            },
+        },
+    },
+    "additionalProperties": True,
+}
+
+ERROR_DESCRIPTIONS = {
+    "404": "Not found: the resource the path names does not exist",
+    "409": "Conflict with the current state (e.g. a run that is not running, a campaign "
+    "that is not done)",
+    "413": "Upload too large",
+    "422": "Invalid input: the problem names the field, file, line and column",
+    "500": "Internal error: the body carries a request id, the server log the details",
+}
+
+_CHANGES_STATE = {"post", "put", "patch", "delete"}
+
+
+def _error_codes(path: str, method: str, operation: dict) -> list[str]:
+    codes = ["422", "500"]
+    if "{" in path:
+        codes.append("404")
+    if method in _CHANGES_STATE:
+        codes.append("409")
+    body = operation.get("requestBody", {}).get("content", {})
+    if "multipart/form-data" in body:
+        codes.append("413")
+    return codes
+
+
+def problem_openapi(app: FastAPI) -> dict[str, Any]:
+    """The app's OpenAPI document with its error responses stated as problem+json."""
+    doc = get_openapi(
+        title=app.title, version=app.version, description=app.description, routes=app.routes
+    )
+    schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+    schemas["Problem"] = PROBLEM_SCHEMA
+    ref = {"$ref": "#/components/schemas/Problem"}
+    for path, item in doc.get("paths", {}).items():
+        for method, operation in item.items():
+            if not isinstance(operation, dict) or "responses" not in operation:
+                continue
+            responses = operation["responses"]
+            for code in _error_codes(path, method, operation):
+                responses[code] = {
+                    "description": ERROR_DESCRIPTIONS[code],
+                    "content": {PROBLEM_JSON: {"schema": ref}},
+                }
+    for unused in ("HTTPValidationError", "ValidationError"):
+        if not any(unused in str(v) for v in doc.get("paths", {}).values()):
+            schemas.pop(unused, None)
+    return doc
+
+
+def install_problem_openapi(app: FastAPI) -> None:
+    """Serve :func:`problem_openapi` at ``/openapi.json`` (built once, on first request)."""
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = problem_openapi(app)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
