@@ -168,7 +168,13 @@ def test_recompute_is_queued_only_for_a_done_campaign(served) -> None:
     assert r.json()["headline"]["modes"]["off"]["n_monte_carlo"] <= 300
     new = client.post(
         "/api/v1/campaigns",
-        json={"name": "x", "preset": "custom", "speeds_deg_s": [4.0], "drifts_ma_s": [0.0]},
+        json={
+            "name": "x",
+            "preset": "custom",
+            "speeds_deg_s": [4.0],
+            "drifts_ma_s": [0.0],
+            "queue": False,
+        },
     ).json()
     r = client.post(f"/api/v1/campaigns/{new['id']}/allowable-drift")
     assert r.status_code == 409 and "done" in r.json()["detail"]

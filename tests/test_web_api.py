@@ -78,7 +78,8 @@ def test_health_docs_and_assets(client: TestClient) -> None:
 
 
 def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
-    r = client.post("/api/v1/campaigns", json={"name": "c", **SHORT, "drifts_ma_s": [0.0]})
+    unqueued = {"name": "c", **SHORT, "drifts_ma_s": [0.0], "queue": False}
+    r = client.post("/api/v1/campaigns", json=unqueued)
     assert r.status_code == 201 and r.json()["status"] == "created"
     cid = r.json()["id"]
     assert r.headers["location"] == f"/api/v1/campaigns/{cid}"
@@ -106,6 +107,10 @@ def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
     _problem(client.post("/api/v1/campaigns", json={"name": "x", "bogus": 1}), 422, "body.bogus")
     _problem(client.get("/api/v1/campaigns?limit=0"), 422, "query.limit")
     _problem(client.get("/api/v1/campaigns/999"), 404)
+    # without "queue" a campaign is queued at once, as the web form does (here: run to done)
+    queued = client.post("/api/v1/campaigns", json={"name": "q", **SHORT, "drifts_ma_s": [0.0]})
+    assert queued.status_code == 201 and queued.json()["status"] != "created"
+    assert client.get(f"/api/v1/campaigns/{queued.json()['id']}").json()["status"] == "done"
 
 
 def test_queue_to_done_with_verified_series(client: TestClient) -> None:

@@ -190,7 +190,11 @@ class CampaignIn(BaseModel):
     training: TrainingIn = Field(default_factory=TrainingIn)
     gain_grid_kp: list[float] | None = Field(default=None, min_length=1, max_length=20)
     gain_grid_ki: list[float] | None = Field(default=None, min_length=1, max_length=20)
-    queue: bool = Field(default=False, description="queue it right away")
+    queue: bool = Field(
+        default=True,
+        description="queue it right away, as the web form does (false: it stays 'created' "
+        "until POST /campaigns/{id}/queue)",
+    )
 
     @field_validator("speeds_deg_s", "calibration_speeds_deg_s")
     @classmethod
