@@ -177,6 +177,14 @@ def test_main_path_paper_replication(server: str, page) -> None:
         timeout=30_000,
     )
     assert _traces(pg, "#chart-fig10") == 4  # force + deformation × compensation off/on
+    # the region's 160 N limit is drawn on the force panel, inside its y range
+    assert pg.locator("#chart-fig10 .shapelayer path").count() >= 1
+    assert (
+        "quasi-static limit 160 N"
+        in pg.locator("#chart-fig10 .annotation-text").all_inner_texts()[-1]
+    )
+    y_top = pg.evaluate("() => document.getElementById('chart-fig10')._fullLayout.yaxis.range[1]")
+    assert y_top > 160.0
     assert pg.locator("#results-table tbody tr").count() == 8
     assert pg.locator("#pdf-link").get_attribute("href") == f"/api/v1/campaigns/{cid}/report.pdf"
     _shot(pg, "05-summary")

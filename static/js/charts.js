@@ -212,7 +212,7 @@
 
   /* --- campaign summary ------------------------------------------------------------------ */
 
-  function fig10(el, rows) {
+  function fig10(el, rows, limit) {
     var traces = [];
     [false, true].forEach(function (comp) {
       var rs = rows.filter(function (r) { return r.compensation === comp; });
@@ -252,6 +252,19 @@
         { text: "Deformation vs drift", xref: "x2 domain", yref: "paper", x: 0, y: 1.08, showarrow: false, xanchor: "left", font: { size: 13 } }
       ]
     });
+    if (limit && isFinite(limit.force_n)) {
+      /* the region's limit on the force panel, always in view (shapes take part in autorange) */
+      layout.shapes = [{
+        type: "line", xref: "x domain", x0: 0, x1: 1, yref: "y", y0: limit.force_n, y1: limit.force_n,
+        line: { color: COLORS.red, width: 1.5, dash: "dash" }
+      }];
+      layout.annotations.push({
+        text: limit.label, xref: "x domain", x: 1, xanchor: "right", yref: "y", y: limit.force_n,
+        yanchor: "bottom", showarrow: false, font: { size: 11, color: COLORS.red }
+      });
+      var top = Math.max.apply(null, rows.map(function (r) { return (r.force_mean_n || 0) + (r.force_sd_n || 0); }));
+      layout.yaxis.range = [0, Math.max(top, limit.force_n) * 1.1];
+    }
     return Plotly.newPlot(el, traces, layout, CONFIG);
   }
 

@@ -362,6 +362,10 @@ def campaign_summary(request: Request, campaign_id: int, session: SessionDep, us
             "region": reg,
             "n_eval_runs": n_eval,
             "fig10": clean(rows),
+            "force_limit": {
+                "force_n": reg.force_quasi_static_n,
+                "label": f"{reg.name}: quasi-static limit {reg.force_quasi_static_n:.0f} N",
+            },
             "representatives": clean(_representatives(rows, runs)),
             "stop_current_a": float(campaign.config.get("request", {}).get("stop_current_a", 1.75)),
             "gains": campaign.config.get("gains"),
