@@ -131,6 +131,15 @@ def test_replay_reproduces_the_twin_noise_free(eid):
         assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0  # integer quantisation
 
 
+def test_every_candidate_has_replay_physics_and_an_unknown_effect_is_refused():
+    from app.mismatch.replay import REPLAYED_EFFECTS
+
+    assert set(CANDIDATE_IDS) == set(REPLAYED_EFFECTS) == set(FITTER_FORMS)
+    runs = _runs([], plant=PLANT)
+    with pytest.raises(ValueError, match=r"no physics for effect.*'backlash'"):
+        replay(runs, dict(PLANT_BASE), [EffectTerm("backlash", {"gap_rad": 1e-3})])
+
+
 @pytest.mark.parametrize(
     ("lam", "c", "twin_effect"),
     [

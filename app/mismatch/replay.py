@@ -485,6 +485,20 @@ class EffectTerm:
 
 CONTACT_ORDER = ("joint_compliance", "foam_toe", "contact_damping", "tissue_relaxation")
 
+#: The effect ids :func:`replay` has physics for; any other id is refused (a term the replay
+#: skipped would make a candidate fit as "no change" and look absent).
+REPLAYED_EFFECTS = frozenset(
+    {
+        *CONTACT_ORDER,
+        "stop_latency",
+        "stribeck_friction",
+        "cogging_ripple",
+        "current_offset_drift",
+        "stream_latency",
+        "sensor_creep",
+    }
+)
+
 
 def replay(
     runs: Sequence[RunData],
@@ -513,6 +527,12 @@ def replay(
         if servo_accel_limit_rad_s2 is None
         else servo_accel_limit_rad_s2,
     )
+    unknown = sorted({e.effect_id for e in effects} - REPLAYED_EFFECTS)
+    if unknown:
+        raise ValueError(
+            f"replay has no physics for effect(s) {', '.join(map(repr, unknown))} "
+            f"(replayed: {', '.join(sorted(REPLAYED_EFFECTS))})"
+        )
     eff = {e.effect_id: e.params for e in effects}
     out = []
     for i in range(len(runs)) if only is None else only:
