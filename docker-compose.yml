@@ -5,6 +5,9 @@ x-driftguard-env: &driftguard-env
   DRIFTGUARD_DATABASE_URL: postgresql+psycopg://driftguard:driftguard@postgres:5432/driftguard
   DRIFTGUARD_QUEUE_URL: redis://redis:6379/0
   DRIFTGUARD_DATA_DIR: /data
+  # hosts a registered robot or network sensor may name (the fake controller's service; add
+  # the cell's robot network, e.g. 192.168.10.0/24)
+  DRIFTGUARD_DEVICE_HOSTS: fake-ur,127.0.0.1
 
 services:
   postgres:

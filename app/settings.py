@@ -54,6 +54,15 @@ class Settings(BaseSettings):
     #: ``POST /api/v1/campaigns/{id}/allowable-drift``). Below 300 a 1 % bound at 95 %
     #: confidence is out of reach even without an exceedance.
     headline_mc_runs: int = Field(default=2000, ge=0, le=100_000)
+    #: Hosts and networks a registered device may name (``DRIFTGUARD_DEVICE_HOSTS``,
+    #: comma-separated names, addresses or CIDR networks, e.g. ``192.168.10.0/24``): a robot's
+    #: ``host``, a sensor's ``socket://`` port. The worker connects to what is stored.
+    device_hosts: str = "127.0.0.1,::1,localhost"
+
+    @property
+    def device_host_list(self) -> list[str]:
+        """``device_hosts`` as a list."""
+        return [h.strip() for h in self.device_hosts.split(",") if h.strip()]
 
     @field_validator("data_dir")
     @classmethod

@@ -116,7 +116,7 @@ def test_bad_sensor_config_is_refused() -> None:
 
 
 def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path) -> None:
-    settings = get_settings(data_dir=tmp_path / "data")
+    settings = get_settings(data_dir=tmp_path / "data", device_hosts="192.168.10.0/24,ursim")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
         bad = {"kind": "robot", "name": "ur10", "backend": "ur", "config": {"rtde_port": 30004}}
@@ -129,8 +129,23 @@ def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path
         r = client.post("/api/v1/devices", json={**bad, "config": fast})
         assert r.status_code == 422 and "max_speed_rad_s[0]" in r.json()["detail"]
         assert client.get("/api/v1/devices").json()["total"] == 0
+        # the worker connects to what is stored: only hosts on the server's allow-list
+        for host in ("10.0.0.5", "metadata.internal", "192.168.11.2"):
+            elsewhere = {**bad, "config": {"host": host, "limits": WINDOW}}
+            r = client.post("/api/v1/devices", json=elsewhere)
+            assert r.status_code == 422 and "not in the server's device allow-list" in r.text
+        sensor = {"kind": "sensor", "name": "s", "backend": "fdc2214"}
+        for port in ("socket://10.0.0.5:9000", "spy:///dev/ttyACM0", "COM3"):
+            r = client.post("/api/v1/devices", json={**sensor, "config": {"port": port}})
+            assert r.status_code == 422 and "config.port" in r.text, port
+        assert client.get("/api/v1/devices").json()["total"] == 0
         good = {**bad, "config": {"host": "192.168.10.2", "model": "cb3", "limits": WINDOW}}
         assert client.post("/api/v1/devices", json=good).status_code == 201
+        named = {**bad, "config": {"host": "URSim", "limits": WINDOW}}
+        assert client.post("/api/v1/devices", json=named).status_code == 201
+        for port in ("/dev/ttyACM0", "socket://192.168.10.7:9000"):
+            r = client.post("/api/v1/devices", json={**sensor, "config": {"port": port}})
+            assert r.status_code == 201, r.text
 
 
 # --- campaigns on the fake cell through the job system -------------------------------------

@@ -18,9 +18,11 @@ robot, the issue's fail-safe; a fake-ur cell may wait longer on a loaded test ma
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+import ipaddress
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
+from urllib.parse import urlsplit
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
@@ -233,14 +235,73 @@ def check_cell(robot_backend: str, sensor_backend: str | None) -> None:
         )
 
 
-def validate_device(kind: str, backend: str, config: Mapping[str, Any] | None) -> None:
+def validate_device(
+    kind: str,
+    backend: str,
+    config: Mapping[str, Any] | None,
+    *,
+    allowed_hosts: Sequence[str] | None = None,
+) -> None:
     """Check a device before it is stored: hardware backends must have a valid config; other
     backends (``"sim"``, names a later driver will claim) are accepted as they are.
 
+    ``allowed_hosts`` (the server's ``DRIFTGUARD_DEVICE_HOSTS``): the hosts and networks a
+    robot's ``host`` or a sensor's network port may name — the worker connects to what is
+    stored, so an open choice would let anyone make it reach any host (SSRF). ``None``: no
+    host check (the command line, tests). A sensor's ``port`` must be a serial device
+    (``/dev/…``) or ``socket://host:port`` / ``rfc2217://host:port``.
+
     Raises:
-        DeviceConfigError: see :func:`robot_device` / :func:`sensor_config`.
+        DeviceConfigError: see :func:`robot_device` / :func:`sensor_config`; a host outside
+            ``allowed_hosts`` or a port of another kind, naming the field.
     """
     if kind == "robot" and backend in ROBOT_BACKENDS:
-        robot_device(backend, config)
+        typed = robot_device(backend, config).config
+        host = getattr(typed, "host", None)
+        if host is not None and allowed_hosts is not None:
+            check_allowed_host(host, allowed_hosts, f"{backend} device config.host")
     elif kind == "sensor" and backend in SENSOR_BACKENDS:
-        sensor_config(backend, config)
+        port = str(sensor_config(backend, config).port)
+        if port.startswith("/dev/"):
+            return
+        url = urlsplit(port)
+        if url.scheme not in NETWORK_PORT_SCHEMES or not url.hostname:
+            raise DeviceConfigError(
+                f"{backend} device config.port: {port!r} is neither a serial device (/dev/…) "
+                f"nor {' / '.join(s + '://host:port' for s in NETWORK_PORT_SCHEMES)}"
+            )
+        if allowed_hosts is not None:
+            check_allowed_host(url.hostname, allowed_hosts, f"{backend} device config.port")
+
+
+#: pyserial URL schemes a sensor port may use besides a device path (a serial-to-TCP bridge)
+NETWORK_PORT_SCHEMES = ("socket", "rfc2217")
+
+
+def check_allowed_host(host: str, allowed: Sequence[str], where: str) -> None:
+    """Refuse ``host`` unless it is one of ``allowed`` (names, compared case-blind, or IP
+    addresses / networks such as ``192.168.10.0/24``).
+
+    Raises:
+        DeviceConfigError: naming ``where`` and the allow-list.
+    """
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        address = None
+    for entry in allowed:
+        entry = entry.strip()
+        if not entry:
+            continue
+        try:
+            network = ipaddress.ip_network(entry, strict=False)
+        except ValueError:
+            if address is None and entry.lower() == host.lower():
+                return
+            continue
+        if address is not None and address.version == network.version and address in network:
+            return
+    raise DeviceConfigError(
+        f"{where}: host {host!r} is not in the server's device allow-list "
+        f"(DRIFTGUARD_DEVICE_HOSTS = {', '.join(a for a in allowed if a.strip()) or 'empty'})"
+    )

@@ -11,7 +11,7 @@ from fastapi import APIRouter, File, Form, Query, UploadFile
 from app.analysis.calibration_fit import load_calibration_csv
 from app.devices.stored_config import DeviceConfigError, validate_device
 from app.storage import repository as repo
-from app.web.deps import CurrentUser, PageDep, SessionDep
+from app.web.deps import CurrentUser, PageDep, SessionDep, SettingsDep
 from app.web.problems import ApiProblem
 from app.web.schemas import CalibrationIn, CalibrationOut, DeviceIn, DeviceOut, PageOut
 
@@ -35,11 +35,17 @@ def list_devices(
 
 
 @router.post("/devices", response_model=DeviceOut, status_code=201)
-def create_device(body: DeviceIn, session: SessionDep, user: CurrentUser) -> DeviceOut:
+def create_device(
+    body: DeviceIn, session: SessionDep, settings: SettingsDep, user: CurrentUser
+) -> DeviceOut:
     """Register a robot or sensor. Hardware backends (robots ``ur``, ``fake-ur``; sensors
-    ``fdc2214``) must carry a valid driver config; a bad one is refused naming the field."""
+    ``fdc2214``) must carry a valid driver config; a bad one is refused naming the field. A
+    robot's host or a sensor's network port must be on the server's allow-list
+    (``DRIFTGUARD_DEVICE_HOSTS``)."""
     try:
-        validate_device(body.kind, body.backend, body.config)
+        validate_device(
+            body.kind, body.backend, body.config, allowed_hosts=settings.device_host_list
+        )
     except DeviceConfigError as exc:
         raise ApiProblem(
             422, "validation-error", "Invalid device config", str(exc), field="body.config"
