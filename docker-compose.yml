@@ -8,6 +8,9 @@ x-driftguard-env: &driftguard-env
   # hosts a registered robot or network sensor may name (the fake controller's service; add
   # the cell's robot network, e.g. 192.168.10.0/24)
   DRIFTGUARD_DEVICE_HOSTS: fake-ur,127.0.0.1
+  # Host names the web service answers (the compose health check uses 127.0.0.1; add the
+  # name users or the TLS proxy use)
+  DRIFTGUARD_ALLOWED_HOSTS: 127.0.0.1,localhost,web
 
 services:
   postgres:

@@ -58,6 +58,19 @@ class Settings(BaseSettings):
     #: comma-separated names, addresses or CIDR networks, e.g. ``192.168.10.0/24``): a robot's
     #: ``host``, a sensor's ``socket://`` port. The worker connects to what is stored.
     device_hosts: str = "127.0.0.1,::1,localhost"
+    #: Host names the web service answers (``DRIFTGUARD_ALLOWED_HOSTS``, comma-separated; a
+    #: ``*.example.org`` wildcard is allowed): any other ``Host`` header gets 400, so a site that
+    #: rebinds its DNS name to this address cannot drive the service from a browser. Add the
+    #: name users type (or the reverse proxy's) when serving beyond loopback.
+    allowed_hosts: str = "127.0.0.1,localhost,[::1]"
+
+    @property
+    def allowed_host_list(self) -> list[str]:
+        """``allowed_hosts`` as a list, with the bind address when it names a host."""
+        hosts = [h.strip() for h in self.allowed_hosts.split(",") if h.strip()]
+        if self.host not in ("0.0.0.0", "::", "") and self.host not in hosts:
+            hosts.append(self.host)
+        return hosts
 
     @property
     def device_host_list(self) -> list[str]:

@@ -28,6 +28,8 @@ from app.settings import get_settings
 # The headline D* Monte Carlo (seconds per campaign) is off by default in tests; the tests of it
 # turn it on with ``headline_mc_runs`` (tests/test_headline_drift.py).
 os.environ.setdefault("DRIFTGUARD_HEADLINE_MC_RUNS", "0")
+# Starlette's TestClient sends "Host: testserver"; the browser tests use 127.0.0.1
+os.environ.setdefault("DRIFTGUARD_ALLOWED_HOSTS", "127.0.0.1,localhost,[::1],testserver")
 from app.storage.db import make_engine, make_session_factory, upgrade_database
 
 

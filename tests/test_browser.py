@@ -117,6 +117,11 @@ def page(browser) -> Iterator[tuple[object, list[str]]]:
     pg = context.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda exc: errors.append(str(exc)))
+    # a script, style or connection the Content-Security-Policy blocked is an error too
+    pg.on(
+        "console",
+        lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None,
+    )
     try:
         yield pg, errors
     finally:
@@ -179,10 +184,8 @@ def test_main_path_paper_replication(server: str, page) -> None:
     assert _traces(pg, "#chart-fig10") == 4  # force + deformation × compensation off/on
     # the region's 160 N limit is drawn on the force panel, inside its y range
     assert pg.locator("#chart-fig10 .shapelayer path").count() >= 1
-    assert (
-        "quasi-static limit 160 N"
-        in pg.locator("#chart-fig10 .annotation-text").all_inner_texts()[-1]
-    )
+    labels = pg.locator("#chart-fig10 .annotation-text").all_text_contents()
+    assert any("quasi-static limit 160 N" in t for t in labels), labels
     y_top = pg.evaluate("() => document.getElementById('chart-fig10')._fullLayout.yaxis.range[1]")
     assert y_top > 160.0
     assert pg.locator("#results-table tbody tr").count() == 8
@@ -259,4 +262,6 @@ def test_api_docs_render_offline(server: str, page) -> None:
     pg.goto(server + "/redoc")
     pg.wait_for_selector("h1", timeout=30_000)
     assert "DriftGuard" in pg.locator("h1").first.inner_text()
+    # ReDoc's "powered by" logo is the one thing it fetches from outside (blocked, harmless)
+    errors = [e for e in errors if "cdn.redoc.ly/redoc/logo-mini.svg" not in e]
     assert outside == [] and errors == []

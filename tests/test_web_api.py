@@ -77,6 +77,28 @@ def test_health_docs_and_assets(client: TestClient) -> None:
     assert htmx.status_code == 200 and b"htmx" in htmx.content
 
 
+def test_security_headers_and_trusted_hosts(client: TestClient, tmp_path: Path) -> None:
+    """Every response carries a CSP without inline script and refuses framing; an unknown Host
+    (DNS rebinding) gets 400 before any route runs; no page has an inline script."""
+    for url in ("/campaigns", "/api/v1/health", "/static/js/boot.js"):
+        r = client.get(url)
+        csp = r.headers["content-security-policy"]
+        assert "script-src 'self';" in csp and "frame-ancestors 'none'" in csp, url
+        assert r.headers["x-frame-options"] == "DENY"
+        assert r.headers["x-content-type-options"] == "nosniff"
+        assert r.headers["referrer-policy"] == "same-origin"
+    assert "'unsafe-inline'" in client.get("/docs").headers["content-security-policy"]
+    assert client.get("/campaigns/new").text.count("<script>") == 0
+    rebound = client.get("/api/v1/campaigns", headers={"host": "evil.example"})
+    assert rebound.status_code == 400
+    settings = get_settings(data_dir=tmp_path / "d2", allowed_hosts="cell-a.lab", host="0.0.0.0")
+    assert settings.allowed_host_list == ["cell-a.lab"]
+    upgrade_database(settings.database_url)
+    with TestClient(create_app(settings, immediate_queue=True), base_url="http://cell-a.lab") as c:
+        assert c.get("/api/v1/health").status_code == 200
+        assert c.get("/api/v1/health", headers={"host": "127.0.0.1:8000"}).status_code == 400
+
+
 def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
     unqueued = {"name": "c", **SHORT, "drifts_ma_s": [0.0], "queue": False}
     r = client.post("/api/v1/campaigns", json=unqueued)

@@ -32,6 +32,7 @@ from app.web.problems import install_problem_handlers
 from app.web.routes import api_router
 from app.web.routes.assets import router as assets_router
 from app.web.runtime import WebRuntime, make_runtime
+from app.web.security import install_security
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 STATIC_DIR = PROJECT_ROOT / "static"
@@ -87,6 +88,7 @@ def create_app(
     app.state.templates = Jinja2Templates(directory=str(TEMPLATES_DIR))
     install_problem_handlers(app)
     install_problem_openapi(app)
+    install_security(app, settings.allowed_host_list)
     app.include_router(api_router())
     app.include_router(assets_router)
     install_pages(app)

@@ -66,11 +66,21 @@ def serve(
     (runs ``db upgrade`` first)."""
     import uvicorn
 
+    from app.settings import get_settings
     from app.web.app import create_app
 
     logging.basicConfig(level=logging.INFO)
     typer.echo(f"database at head: {_upgrade()}")
     _ensure_sim_devices()
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        typer.echo(
+            f"WARNING: serving on {host}:{port} beyond loopback, over plain HTTP, and without "
+            "user accounts: anyone who reaches this port can queue, cancel and STOP runs. Put "
+            "it behind a TLS reverse proxy on a closed cell network. Only these Host names are "
+            f"answered: {', '.join(get_settings().allowed_host_list)} "
+            "(DRIFTGUARD_ALLOWED_HOSTS).",
+            err=True,
+        )
     app = create_app(embedded_workers=workers, recover_orphans=recover and workers > 0)
     uvicorn.run(app, host=host, port=port)
 

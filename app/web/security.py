@@ -1,0 +1,75 @@
+"""HTTP hardening of the web app: which Host headers it answers and the security headers.
+
+- **Trusted hosts** (Starlette's ``TrustedHostMiddleware``): a request whose ``Host`` is not one
+  of ``Settings.allowed_host_list`` is answered 400 — a page on another site that rebinds its
+  DNS name to 127.0.0.1 cannot reach the cell's STOP button or API through the browser.
+- **Security headers** on every response: a Content-Security-Policy with no inline or foreign
+  script (``script-src 'self'``; the pages start their charts from JSON blocks,
+  ``static/js/boot.js``), ``frame-ancestors 'none'`` and ``X-Frame-Options: DENY`` (the STOP
+  page cannot be framed and clicked through), ``X-Content-Type-Options: nosniff``,
+  ``Referrer-Policy: same-origin``. Styles may be inline (Plotly writes its own); images may be
+  ``data:`` (Plotly's PNG export). The API docs (``/docs``, ``/redoc``) are FastAPI's pages,
+  whose start-up script is inline: there, and only there, inline script and blob workers
+  (ReDoc) are allowed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+PAGE_CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data: blob:; font-src 'self'; connect-src 'self'; object-src 'none'; "
+    "base-uri 'self'; form-action 'self'; frame-ancestors 'none'"
+)
+DOCS_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data:; worker-src 'self' blob:; connect-src 'self'; object-src 'none'; "
+    "base-uri 'self'; frame-ancestors 'none'"
+)
+DOCS_PATHS = ("/docs", "/redoc")
+
+SECURITY_HEADERS = {
+    b"x-content-type-options": b"nosniff",
+    b"x-frame-options": b"DENY",
+    b"referrer-policy": b"same-origin",
+}
+
+
+class SecurityHeadersMiddleware:
+    """Add the CSP and the other security headers to every HTTP response (pure ASGI, so
+    streamed and file responses get them too)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path = scope.get("path", "")
+        csp = DOCS_CSP if path in DOCS_PATHS or path.startswith("/docs/") else PAGE_CSP
+
+        async def with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = [
+                    (k, v)
+                    for k, v in message.get("headers", [])
+                    if k.lower() not in SECURITY_HEADERS and k.lower() != b"content-security-policy"
+                ]
+                headers += list(SECURITY_HEADERS.items())
+                headers.append((b"content-security-policy", csp.encode()))
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, with_headers)
+
+
+def install_security(app, allowed_hosts: Sequence[str]) -> None:
+    """Install the security headers and the trusted-host check (outermost: a bad Host is
+    refused before anything else runs)."""
+    app.add_middleware(SecurityHeadersMiddleware)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts))
