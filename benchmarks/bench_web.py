@@ -92,7 +92,7 @@ def bench_series(tmp: Path, n: int = 1_000_000, repeats: int = 15) -> dict:
     from app.storage.records import RunSpec
     from app.web.app import create_app
 
-    settings = get_settings(data_dir=tmp / "b")
+    settings = get_settings(data_dir=tmp / "b", allowed_hosts="testserver")
     upgrade_database(settings.database_url)
     app = create_app(settings, immediate_queue=True)
     rng = np.random.default_rng(0)
@@ -135,7 +135,7 @@ def bench_run_page(tmp: Path, n: int = 1_000_000, repeats: int = 5) -> dict:
     from app.storage.records import RunSpec
     from app.web.app import create_app
 
-    settings = get_settings(data_dir=tmp / "c")
+    settings = get_settings(data_dir=tmp / "c", allowed_hosts="testserver")
     upgrade_database(settings.database_url)
     app = create_app(settings, immediate_queue=True)
     rng = np.random.default_rng(1)

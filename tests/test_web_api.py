@@ -91,6 +91,18 @@ def test_security_headers_and_trusted_hosts(client: TestClient, tmp_path: Path) 
     assert client.get("/campaigns/new").text.count("<script>") == 0
     rebound = client.get("/api/v1/campaigns", headers={"host": "evil.example"})
     assert rebound.status_code == 400
+    # writes from another site's page are refused before any route runs; same-origin and
+    # header-less clients (rigs, curl) go through
+    body = {"name": "x", **SHORT, "drifts_ma_s": [0.0], "queue": False}
+    for hdr in ({"origin": "http://evil.example"}, {"referer": "http://evil.example/page"},
+                {"origin": "null"}):  # fmt: skip
+        r = client.post("/api/v1/campaigns", json=body, headers=hdr)
+        assert r.status_code == 403 and "header.origin" in r.json()["detail"], hdr
+        assert client.post("/campaigns/1/cancel", headers=hdr).status_code == 403
+    assert client.get("/api/v1/campaigns").json()["total"] == 0
+    same = client.post("/api/v1/campaigns", json=body, headers={"origin": "http://testserver"})
+    assert same.status_code == 201
+    assert client.post("/api/v1/campaigns", json=body).status_code == 201
     settings = get_settings(data_dir=tmp_path / "d2", allowed_hosts="cell-a.lab", host="0.0.0.0")
     assert settings.allowed_host_list == ["cell-a.lab"]
     upgrade_database(settings.database_url)

@@ -3,6 +3,11 @@
 - **Trusted hosts** (Starlette's ``TrustedHostMiddleware``): a request whose ``Host`` is not one
   of ``Settings.allowed_host_list`` is answered 400 — a page on another site that rebinds its
   DNS name to 127.0.0.1 cannot reach the cell's STOP button or API through the browser.
+- **Same-origin writes** (:class:`OriginCheckMiddleware`): a POST, PUT, PATCH or DELETE whose
+  ``Origin`` (or, without one, ``Referer``) names another site than the request's own ``Host``
+  is refused with 403 before any route runs — a page elsewhere cannot submit the STOP, cancel
+  or campaign forms, nor call the API from a visitor's browser. Browsers send ``Origin`` on
+  every cross-site POST; rigs and ``curl`` send neither header and are not affected.
 - **Security headers** on every response: a Content-Security-Policy with no inline or foreign
   script (``script-src 'self'``; the pages start their charts from JSON blocks,
   ``static/js/boot.js``), ``frame-ancestors 'none'`` and ``X-Frame-Options: DENY`` (the STOP
@@ -15,7 +20,9 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from urllib.parse import urlsplit
 
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -68,8 +75,54 @@ class SecurityHeadersMiddleware:
         await self.app(scope, receive, with_headers)
 
 
+UNSAFE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+
+class OriginCheckMiddleware:
+    """Refuse a state-changing request sent from another origin (403 problem+json)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope.get("method", "GET") not in UNSAFE_METHODS:
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        source = headers.get("origin") or headers.get("referer")
+        if source is None or _same_origin(source, headers.get("host", "")):
+            await self.app(scope, receive, send)
+            return
+        body = {
+            "type": "/problems/cross-origin",
+            "title": "Cross-origin request refused",
+            "status": 403,
+            "detail": f"header.origin: a {scope['method']} from {source!r} is not from this "
+            f"service ({headers.get('host', '')!r}); state changes must come from its own pages "
+            "or from a client that sends no Origin",
+            "instance": scope.get("path", ""),
+        }
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 403,
+                "headers": [(b"content-type", b"application/problem+json")],
+            }
+        )
+        await send({"type": "http.response.body", "body": json.dumps(body).encode()})
+
+
+def _same_origin(source: str, host: str) -> bool:
+    """Whether an Origin/Referer URL names the request's own host (and port)."""
+    if source == "null":
+        return False  # a sandboxed frame or a privacy-stripped redirect: no origin to trust
+    netloc = urlsplit(source).netloc
+    return bool(netloc) and netloc.lower() == host.lower()
+
+
 def install_security(app, allowed_hosts: Sequence[str]) -> None:
-    """Install the security headers and the trusted-host check (outermost: a bad Host is
-    refused before anything else runs)."""
+    """Install the security headers, the same-origin check on writes and the trusted-host
+    check (outermost: a bad Host is refused before anything else runs)."""
     app.add_middleware(SecurityHeadersMiddleware)
+    app.add_middleware(OriginCheckMiddleware)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts))
