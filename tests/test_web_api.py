@@ -111,6 +111,51 @@ def test_security_headers_and_trusted_hosts(client: TestClient, tmp_path: Path) 
         assert c.get("/api/v1/health", headers={"host": "127.0.0.1:8000"}).status_code == 400
 
 
+#: page routes that name a row (the API's come from its OpenAPI document)
+PAGE_ROUTES = (
+    ("GET", "/campaigns/{campaign_id}"),
+    ("GET", "/campaigns/{campaign_id}/summary"),
+    ("GET", "/campaigns/{campaign_id}/allowable-drift"),
+    ("GET", "/campaigns/{campaign_id}/allowable-drift/breach"),
+    ("GET", "/campaigns/{campaign_id}/mismatch"),
+    ("GET", "/devices/{device_id}"),
+    ("GET", "/models/{model_id}"),
+    ("GET", "/runs/{run_id}"),
+    ("GET", "/runs/{run_id}/mismatch"),
+    ("POST", "/campaigns/{campaign_id}/cancel"),
+    ("POST", "/campaigns/{campaign_id}/requeue"),
+    ("POST", "/campaigns/{campaign_id}/mismatch"),
+    ("POST", "/campaigns/{campaign_id}/allowable-drift/compute"),
+    ("POST", "/devices/{device_id}/calibrations"),
+    ("POST", "/runs/{run_id}/cancel"),
+    ("POST", "/runs/{run_id}/requeue"),
+    ("POST", "/runs/{run_id}/mismatch"),
+)
+
+
+def test_ids_and_offsets_beyond_64_bits_are_not_found_or_invalid(client: TestClient) -> None:
+    """Every route that names a row by id answers 404 (or 405/409/422), never 500, for an id
+    of 2⁶⁴; offsets and page numbers that large are 422."""
+    import re
+
+    big = str(2**64)
+    routes = [
+        (method.upper(), path)
+        for path, item in client.get("/openapi.json").json()["paths"].items()
+        if "{" in path
+        for method in item
+        if method in ("get", "post")
+    ]
+    assert len(routes) >= 25
+    for method, path in [*routes, *PAGE_ROUTES]:
+        url = re.sub(r"\{(\w+)\}", lambda m: big if m[1].endswith("_id") else "x", path)
+        r = client.request(method, url)
+        assert r.status_code in (404, 405, 409, 422), (method, url, r.status_code, r.text)
+    for url in ("/api/v1/runs", "/api/v1/campaigns", "/api/v1/devices", "/api/v1/models"):
+        _problem(client.get(f"{url}?offset={big}"), 422, "query.offset")
+    assert client.get(f"/campaigns?page={big}").status_code == 422
+
+
 def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
     unqueued = {"name": "c", **SHORT, "drifts_ma_s": [0.0], "queue": False}
     r = client.post("/api/v1/campaigns", json=unqueued)

@@ -101,7 +101,14 @@ def _write(session: Session, work: Callable[[], T]) -> T:
     return result
 
 
+#: Row ids and offsets are 64-bit signed integers in SQLite and PostgreSQL; a larger one cannot
+#: name a row (and would overflow the driver).
+MAX_ROW_ID = 2**63 - 1
+
+
 def _get_row(session: Session, model: type[T], row_id: int, what: str) -> T:
+    if not -MAX_ROW_ID - 1 <= row_id <= MAX_ROW_ID:
+        raise NotFoundError(f"{what} {row_id} not found (ids are 64-bit integers)")
     row = session.get(model, row_id)
     if row is None:
         raise NotFoundError(f"{what} {row_id} not found")

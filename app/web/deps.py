@@ -66,7 +66,7 @@ class Pagination:
 
 def get_pagination(
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE_SIZE, description="page size")] = 50,
-    offset: Annotated[int, Query(ge=0, description="rows to skip")] = 0,
+    offset: Annotated[int, Query(ge=0, le=2**63 - 1, description="rows to skip")] = 0,
 ) -> Pagination:
     """Pagination query parameters."""
     return Pagination(limit=limit, offset=offset)

@@ -150,7 +150,7 @@ def campaign_list(
     request: Request,
     session: SessionDep,
     user: CurrentUser,
-    page: Annotated[int, Query(ge=1)] = 1,
+    page: Annotated[int, Query(ge=1, le=10**9)] = 1,
     status: Annotated[str | None, Query()] = None,
 ):
     """Campaigns, newest first, ``PAGE_SIZE`` per page."""
