@@ -651,3 +651,93 @@ def test_sensor_extra_columns_kept(run_dir: Path, tmp_path: Path) -> None:
     assert np.array_equal(r.sensor_raw, b.sensor_raw)
     header = (tmp_path / "out" / "sensor.csv").read_text().split("\n")[0]
     assert header == "timestamp,raw,temperature_c"
+
+
+# --------------------------------------------------------------------------------------------
+# Hostile archives and run.json: refused before anything is inflated or parsed too deep
+# --------------------------------------------------------------------------------------------
+
+
+def _zip_with(tmp_path: Path, run_dir: Path, extra: dict[str, bytes], *, edit=None) -> Path:
+    """The run of ``run_dir`` zipped under ``run/``, with ``extra`` entries (name → bytes)."""
+    z = tmp_path / "hostile.zip"
+    with zipfile.ZipFile(z, "w", zipfile.ZIP_DEFLATED) as out:
+        for f in sorted(run_dir.iterdir()):
+            data = f.read_bytes()
+            if edit is not None and f.name == "run.json":
+                data = edit(data)
+            out.writestr(f"run/{f.name}", data)
+        for name, data in extra.items():
+            out.writestr(name, data)
+    return z
+
+
+def _symlink_entry(tmp_path: Path, run_dir: Path) -> Path:
+    z = _zip_with(tmp_path, run_dir, {})
+    with zipfile.ZipFile(z, "a") as out:
+        info = zipfile.ZipInfo("run/notes.txt")
+        info.external_attr = (0o120777 << 16) | 0
+        out.writestr(info, "/etc/passwd")
+    return z
+
+
+BIG = b"1" + b"0" * 400  # 10**400
+
+
+def _json_edit(old: bytes, new: bytes):
+    def edit(data: bytes) -> bytes:
+        assert old in data
+        return data.replace(old, new, 1)
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("make", "says"),
+    [
+        (lambda t, d: _zip_with(t, d, {"../evil.txt": b"x"}), "points outside the archive"),
+        (lambda t, d: _zip_with(t, d, {"run/../../x": b"x"}), "points outside the archive"),
+        (lambda t, d: _zip_with(t, d, {"C:/x.txt": b"x"}), "points outside the archive"),
+        (_symlink_entry, "is a symbolic link"),
+        (lambda t, d: _zip_with(t, d, {"run/pad.bin": bytes(8 << 20)}), "zip bomb"),
+        (
+            lambda t, d: _zip_with(
+                t, d, {}, edit=_json_edit(b'"drift_ma_s": ', b'"drift_ma_s": ' + BIG + b', "x": ')
+            ),
+            "has 401 digits",
+        ),
+        (
+            lambda t, d: _zip_with(
+                t, d, {}, edit=_json_edit(b'"drift_ma_s": ', b'"drift_ma_s": 1e999, "x": ')
+            ),
+            "out of range",
+        ),
+        (
+            lambda t, d: _zip_with(
+                t, d, {}, edit=_json_edit(b"{", b'{"deep": ' + b"[" * 5000 + b"]" * 5000 + b", ")
+            ),
+            "nesting is deeper",
+        ),
+        (
+            lambda t, d: _zip_with(
+                t, d, {}, edit=_json_edit(b"{", b'{"deep": ' + b"[" * 20 + b"]" * 20 + b", ")
+            ),
+            "nesting is deeper than 16 levels",
+        ),
+    ],
+)  # fmt: skip
+def test_hostile_archives_are_refused_naming_the_upload(run_dir, tmp_path, make, says) -> None:
+    z = make(tmp_path, run_dir)
+    with pytest.raises(BundleError) as info:
+        read_case(z, display="upload.zip")
+    message = str(info.value)
+    assert says in message
+    assert str(tmp_path) not in message  # the server's temporary path is not shown
+
+
+def test_an_archive_inflating_past_the_total_cap_is_refused(run_dir, tmp_path) -> None:
+    z = _zip_with(tmp_path, run_dir, {})
+    total = sum(i.file_size for i in zipfile.ZipFile(z).infolist())
+    assert len(read_case(z, max_total_bytes=total)) == 1
+    with pytest.raises(BundleError, match="inflate to more than"):
+        read_case(z, max_total_bytes=total - 1)

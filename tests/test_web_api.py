@@ -405,6 +405,27 @@ def test_an_uploaded_calibration_with_a_falling_force_line_is_refused(client: Te
     assert client.get(f"/api/v1/devices/{dev['id']}/calibrations").json()["total"] == 0
 
 
+def test_hostile_uploads_get_a_clean_422(client: TestClient, tmp_path: Path) -> None:
+    """A non-UTF-8 calibration CSV names its line; a file named '..' is just a name; a bundle
+    whose entry leaves the archive is refused naming the upload, never a server path."""
+    dev = client.post(
+        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
+    ).json()
+    url = f"/api/v1/devices/{dev['id']}/calibrations/upload"
+    latin = "delta_counts,force_n,deformation_mm\n0,0,0\n19000,10,2\n1,\xb5,2\n".encode("latin-1")
+    body = _problem(client.post(url, files={"file": ("cal.csv", latin, "text/csv")}), 422)
+    assert body["line"] == 4 and "UTF-8" in body["detail"]
+    good = b"delta_counts,force_n,deformation_mm\n0,0,0\n19000,10,2\n38000,20,4.1\n"
+    assert client.post(url, files={"file": ("..", good, "text/csv")}).status_code == 201
+    z = tmp_path / "evil.zip"
+    with zipfile.ZipFile(z, "w") as out:
+        out.writestr("../run.json", b"{}")
+    up = client.post("/api/v1/bundles", files={"file": ("evil.zip", z.read_bytes(), "x/zip")})
+    body = _problem(up, 422)
+    assert "outside the archive" in body["detail"] and "evil.zip" in body["detail"]
+    assert "/tmp" not in body["detail"]
+
+
 def test_a_server_error_names_a_request_id_not_the_exception(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

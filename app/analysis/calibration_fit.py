@@ -13,6 +13,7 @@ tolerated, blank lines skipped), then one numeric row per load step.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -181,7 +182,15 @@ def _read_rows(path: Path) -> tuple[dict[str, list[float]], list[int]]:
     source = path.name
     columns: dict[str, list[float]] = {c: [] for c in REQUIRED_COLUMNS}
     lines: list[int] = []
-    with path.open(newline="", encoding="utf-8-sig") as handle:
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise CalibrationDataError(
+            f"byte {exc.start} is not UTF-8 text (save the CSV as UTF-8)", source=source, line=line
+        ) from None
+    with io.StringIO(text, newline="") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
         if header is None:

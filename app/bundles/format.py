@@ -366,11 +366,30 @@ def _plain(value: Any) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
-class _Source:
-    """Read-only view of a folder or zip archive as relative POSIX paths."""
+#: A zip entry that inflates more than this many times (and past 1 MiB) is refused as a zip
+#: bomb: recordings' CSV text compresses 3–10×.
+MAX_COMPRESSION_RATIO = 200
 
-    def __init__(self, path: Path, max_bytes: int) -> None:
+
+class _Source:
+    """Read-only view of a folder or zip archive as relative POSIX paths.
+
+    A zip is checked before anything is inflated: an entry whose name leaves the archive
+    (``..``, an absolute or drive path) or that is a symbolic link, an entry that inflates more
+    than :data:`MAX_COMPRESSION_RATIO` times, or entries whose sizes add up to more than
+    ``max_total_bytes`` are refused. ``display``: the name messages use for the archive
+    (an upload's own file name rather than a server's temporary path)."""
+
+    def __init__(
+        self,
+        path: Path,
+        max_bytes: int,
+        *,
+        max_total_bytes: int | None = None,
+        display: str | None = None,
+    ) -> None:
         self.path = path
+        self.display = display or str(path)
         self.max_bytes = max_bytes
         self.zip: zipfile.ZipFile | None = None
         self._infos: dict[str, zipfile.ZipInfo] = {}
@@ -381,18 +400,43 @@ class _Source:
                 self.zip = zipfile.ZipFile(path)
             except (zipfile.BadZipFile, OSError) as exc:
                 raise BundleError(
-                    f"not a run folder or a readable zip archive ({exc})", file=str(path)
+                    f"not a run folder or a readable zip archive ({exc})", file=self.display
                 ) from None
+            total = 0
             for info in self.zip.infolist():
                 name = info.filename.replace("\\", "/")
                 while name.startswith("./"):
                     name = name[2:]
-                if info.is_dir() or name.startswith("__MACOSX/") or name.startswith("/"):
+                if info.is_dir() or name.startswith("__MACOSX/"):
                     continue
+                self._check_entry(info, name)
+                total += info.file_size
+                if max_total_bytes is not None and total > max_total_bytes:
+                    raise BundleError(
+                        f"its files inflate to more than {max_total_bytes} bytes in all",
+                        file=self.display,
+                    )
                 self._infos[name] = info
             self.stem = path.stem
         else:
-            raise BundleError("no such folder or zip file", file=str(path))
+            raise BundleError("no such folder or zip file", file=self.display)
+
+    def _check_entry(self, info: zipfile.ZipInfo, name: str) -> None:
+        parts = PurePosixPath(name).parts
+        if name.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
+            raise BundleError(
+                f"entry {name!r} points outside the archive (path traversal)", file=self.display
+            )
+        if (info.external_attr >> 16) & 0o170000 == 0o120000:
+            raise BundleError(f"entry {name!r} is a symbolic link", file=self.display)
+        if info.file_size > 2**20 and info.file_size > MAX_COMPRESSION_RATIO * max(
+            info.compress_size, 1
+        ):
+            raise BundleError(
+                f"entry {name!r} inflates {info.file_size // max(info.compress_size, 1)}-fold "
+                f"({info.compress_size} → {info.file_size} bytes): refused as a zip bomb",
+                file=self.display,
+            )
 
     def close(self) -> None:
         if self.zip is not None:
@@ -401,8 +445,8 @@ class _Source:
     def label(self, rel_dir: str) -> str:
         """Human-readable location of the run folder ``rel_dir``."""
         if self.zip is not None:
-            return f"{self.path}!{rel_dir}/" if rel_dir else str(self.path)
-        return str(self.path / rel_dir) if rel_dir else str(self.path)
+            return f"{self.display}!{rel_dir}/" if rel_dir else self.display
+        return f"{self.display}/{rel_dir}" if rel_dir else self.display
 
     def run_dirs(self) -> list[str]:
         """Relative folders (``""`` = root, at most 2 levels deep) that hold a ``run.json``."""
@@ -535,14 +579,19 @@ def read_bundle(path: str | os.PathLike[str], *, max_bytes: int = DEFAULT_MAX_BY
 
 
 def read_case(
-    path: str | os.PathLike[str], *, max_bytes: int = DEFAULT_MAX_BYTES
+    path: str | os.PathLike[str],
+    *,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+    max_total_bytes: int | None = None,
+    display: str | None = None,
 ) -> list[RunBundle]:
     """Read a case: a folder or zip of run folders (sorted by name), or a single run (→ 1 run).
 
     The run folders may sit at the top level or inside one folder (a zip of a case folder).
-    Error messages name the file as ``<run>/robot.csv``.
+    Error messages name the file as ``<run>/robot.csv``, and the archive as ``display`` when
+    given (an upload's name). ``max_total_bytes``: the most a zip may inflate to in all.
     """
-    src = _Source(Path(path), max_bytes)
+    src = _Source(Path(path), max_bytes, max_total_bytes=max_total_bytes, display=display)
     try:
         dirs = src.run_dirs()
         if "" in dirs:

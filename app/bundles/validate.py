@@ -441,15 +441,61 @@ def parse_table(
 # --------------------------------------------------------------------------------------------
 
 
+#: Deepest nesting of objects and arrays accepted in run.json (the format needs 3).
+MAX_JSON_DEPTH = 16
+#: Longest integer literal accepted in run.json (digits): 64-bit values need at most 19.
+MAX_JSON_INT_DIGITS = 19
+
+
+def _json_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_JSON_INT_DIGITS:
+        raise ValueError(
+            f"integer {text[:12]}… has {len(text.lstrip('-'))} digits; numbers in run.json must "
+            f"fit in {MAX_JSON_INT_DIGITS} digits"
+        )
+    return int(text)
+
+
+def _json_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"number {text[:24]} is out of range (numbers must be finite)")
+    return value
+
+
+def _json_depth(obj: object) -> int:
+    """Nesting depth of decoded JSON (iterative: no recursion limit)."""
+    deepest, stack = 0, [(obj, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list):
+            deepest = max(deepest, depth)
+            values = item.values() if isinstance(item, dict) else item
+            stack.extend((v, depth + 1) for v in values if isinstance(v, dict | list))
+    return deepest
+
+
 def parse_json_object(raw: bytes, *, file: str = META_FILE, where: str | None = None) -> dict:
-    """Decode ``run.json`` bytes into a dict (duplicate keys: the last wins, as in ``json``)."""
+    """Decode ``run.json`` bytes into a dict (duplicate keys: the last wins, as in ``json``).
+
+    Refused with :class:`BundleError`: text that is not UTF-8, invalid JSON, NaN/Infinity,
+    numbers out of range (an integer of more than 19 digits, a float that overflows), nesting
+    deeper than :data:`MAX_JSON_DEPTH`."""
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         raise BundleError("is not valid UTF-8 text", file=file, line=line, where=where) from None
     try:
-        obj = json.loads(text, parse_constant=_reject_constant)
+        obj = json.loads(
+            text, parse_constant=_reject_constant, parse_int=_json_int, parse_float=_json_float
+        )
+    except RecursionError:
+        raise BundleError(
+            f"nesting is deeper than the parser allows (at most {MAX_JSON_DEPTH} levels)",
+            file=file,
+            where=where,
+        ) from None
     except json.JSONDecodeError as exc:
         raise BundleError(
             f"invalid JSON at column {exc.colno}: {exc.msg}",
@@ -461,6 +507,8 @@ def parse_json_object(raw: bytes, *, file: str = META_FILE, where: str | None = 
         raise BundleError(str(exc), file=file, where=where) from None
     if not isinstance(obj, dict):
         raise BundleError("must contain a JSON object", file=file, where=where)
+    if _json_depth(obj) > MAX_JSON_DEPTH:
+        raise BundleError(f"nesting is deeper than {MAX_JSON_DEPTH} levels", file=file, where=where)
     return obj
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import tempfile
 from pathlib import Path
 from typing import Annotated
@@ -20,6 +19,13 @@ from app.web.problems import ApiProblem
 from app.web.schemas import CampaignOut, RunOut, UploadOut
 
 router = APIRouter(tags=["bundles"])
+
+#: Largest bundle upload (the zip as sent), bytes.
+MAX_UPLOAD_BYTES = 256 * 1024 * 1024
+#: Largest file inside an uploaded bundle, and the most its files may inflate to in all, bytes
+#: (a 10 min recording at 500 Hz is ≈ 60 MB of robot.csv).
+MAX_UPLOAD_FILE_BYTES = 256 * 1024 * 1024
+MAX_UPLOAD_INFLATED_BYTES = 1024 * 1024 * 1024
 
 
 ZIP = "application/zip"
@@ -88,8 +94,24 @@ def upload_bundle(
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "upload.zip"
         with path.open("wb") as out:
-            shutil.copyfileobj(file.file, out)
-        bundles = read_case(path)
+            copied = 0
+            while chunk := file.file.read(1 << 20):
+                copied += len(chunk)
+                if copied > MAX_UPLOAD_BYTES:
+                    raise ApiProblem(
+                        413,
+                        "too-large",
+                        "File too large",
+                        f"file: {filename} is larger than {MAX_UPLOAD_BYTES} bytes",
+                        field="body.file",
+                    )
+                out.write(chunk)
+        bundles = read_case(
+            path,
+            max_bytes=MAX_UPLOAD_FILE_BYTES,
+            max_total_bytes=MAX_UPLOAD_INFLATED_BYTES,
+            display=Path(filename).name,
+        )
     campaign, runs = import_bundles(
         session,
         bundles,

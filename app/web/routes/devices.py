@@ -109,7 +109,9 @@ def upload_calibration(
     """Fit force and deformation vs Δcounts from an indentation-test CSV (columns
     ``delta_counts``, ``force_n``, ``deformation_mm``) and store the fit with its data and R²."""
     _sensor(session, device_id)
-    filename = Path(file.filename or "calibration.csv").name
+    filename = Path(file.filename or "").name
+    if filename in ("", ".", ".."):
+        filename = "calibration.csv"  # a name that is a path or nothing: the file's content counts
     data = file.file.read(MAX_CALIBRATION_CSV_BYTES + 1)
     if len(data) > MAX_CALIBRATION_CSV_BYTES:
         raise ApiProblem(
