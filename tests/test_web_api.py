@@ -184,6 +184,11 @@ def test_campaign_create_list_get_and_bad_input(client: TestClient) -> None:
     bad_dev = {"name": "x", **SHORT, "robot_device_id": 99}
     _problem(client.post("/api/v1/campaigns", json=bad_dev), 422, "body.robot_device_id")
     _problem(client.post("/api/v1/campaigns", json={"name": "x", "bogus": 1}), 422, "body.bogus")
+    flood = {"name": "x", **SHORT, "speeds_deg_s": [4.0] * 50, "drifts_ma_s": [0.0] * 50}
+    before = client.get("/api/v1/runs").json()["total"]
+    r = client.post("/api/v1/campaigns", json={**flood, "repetitions": 50, "queue": False})
+    assert "at most 2000" in _problem(r, 422, "body.repetitions")["detail"]
+    assert client.get("/api/v1/runs").json()["total"] == before
     _problem(client.get("/api/v1/campaigns?limit=0"), 422, "query.limit")
     _problem(client.get("/api/v1/campaigns/999"), 404)
     # without "queue" a campaign is queued at once, as the web form does (here: run to done)

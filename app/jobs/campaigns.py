@@ -86,6 +86,11 @@ CAMPAIGN_STATUSES: tuple[str, ...] = (
 )
 
 
+#: Most runs one campaign may plan (the paper's replication is 36; a 50-speed sweep at 4 drift
+#: rates, compensation off and on, 3 repetitions is 1,200).
+MAX_RUNS_PER_CAMPAIGN = 2000
+
+
 class PlanError(ValueError):
     """A campaign request that cannot be planned; ``field`` names the offending input."""
 
@@ -256,6 +261,12 @@ def plan_runs(
             for d in req.drifts_ma_s
             for r in range(req.repetitions)
         ]
+    if len(cells) > MAX_RUNS_PER_CAMPAIGN:
+        raise PlanError(
+            "repetitions",
+            f"the conditions × repetitions make {len(cells)} runs; a campaign holds at most "
+            f"{MAX_RUNS_PER_CAMPAIGN} (split the sweep into several campaigns)",
+        )
     stream: dict[str, int] = {}
     specs = []
     for phase, seed, v, d, comp, rep in cells:
