@@ -48,6 +48,9 @@ def test_quasi_static_failure():
     assert "quasi-static" in v.reasons[0]
     assert "10.0 N" in v.reasons[0]
     assert "160 N" in v.reasons[0]
+    # the reason names the region as people read it, not its id
+    assert "Lower arm and wrist joint (forearm) limit" in v.reasons[0]
+    assert "lower_arm_wrist" not in v.reasons[0]
 
 
 def test_transient_only_failure():

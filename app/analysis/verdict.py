@@ -157,7 +157,7 @@ def verdict(
     reasons: list[str] = []
     if qs_margin_n < 0.0:
         reasons.append(
-            f"quasi-static force {qs_force:.1f} N exceeds the {region.region_id} limit "
+            f"quasi-static force {qs_force:.1f} N exceeds the {region.name} limit "
             f"{qs_limit:.0f} N by {-qs_margin_n:.1f} N ({-qs_margin_pct:.1f} %)"
         )
 
@@ -167,7 +167,7 @@ def verdict(
     if tr_limit is None:
         if contact_t is not None:
             reasons.append(
-                f"contact with {region.region_id} ({region.name}) is not permissible "
+                f"contact with the {region.name} is not permissible "
                 f"(contact at {contact_t:.3f} s, peak {peak:.1f} N)"
             )
     else:
@@ -175,7 +175,7 @@ def verdict(
         if tr_margin_n < 0.0:
             reasons.append(
                 f"peak transient force {peak:.1f} N within {window:g} s of contact exceeds the "
-                f"{region.region_id} transient limit {tr_limit:.0f} N by {-tr_margin_n:.1f} N "
+                f"{region.name} transient limit {tr_limit:.0f} N by {-tr_margin_n:.1f} N "
                 f"({-tr_margin_pct:.1f} %)"
             )
 
