@@ -67,7 +67,7 @@ class Settings(BaseSettings):
     @property
     def allowed_host_list(self) -> list[str]:
         """``allowed_hosts`` as a list, with the bind address when it names a host."""
-        hosts = [h.strip() for h in self.allowed_hosts.split(",") if h.strip()]
+        hosts = _comma_list(self.allowed_hosts)
         if self.host not in ("0.0.0.0", "::", "") and self.host not in hosts:
             hosts.append(self.host)
         return hosts
@@ -75,7 +75,7 @@ class Settings(BaseSettings):
     @property
     def device_host_list(self) -> list[str]:
         """``device_hosts`` as a list."""
-        return [h.strip() for h in self.device_hosts.split(",") if h.strip()]
+        return _comma_list(self.device_hosts)
 
     @field_validator("data_dir")
     @classmethod
@@ -111,6 +111,10 @@ class Settings(BaseSettings):
         if url is not None and url.get_backend_name() == "sqlite" and url.database:
             return Path(url.database).expanduser().resolve()
         return None
+
+
+def _comma_list(value: str) -> list[str]:
+    return [item.strip() for item in value.split(",") if item.strip()]
 
 
 def get_settings(**overrides: Any) -> Settings:

@@ -29,6 +29,21 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
         yield c
 
 
+def _sim_sensor(client: TestClient) -> dict:
+    """A new simulated sensor device (as JSON)."""
+    body = {"kind": "sensor", "name": "arm", "backend": "sim"}
+    return client.post("/api/v1/devices", json=body).json()
+
+
+def _upload_calibration(client: TestClient, device_id: int, name: str, data: bytes, **form):
+    """POST an indentation-test CSV to a sensor's calibration upload."""
+    return client.post(
+        f"/api/v1/devices/{device_id}/calibrations/upload",
+        files={"file": (name, data, "text/csv")},
+        data=form or None,
+    )
+
+
 def _problem(r, status: int, field: str | None = None) -> dict:
     assert r.status_code == status, r.text
     assert r.headers["content-type"].startswith("application/problem+json")
@@ -311,9 +326,7 @@ def test_bundle_download_upload_round_trip_and_errors(client: TestClient) -> Non
 
 
 def test_devices_calibrations_and_csv_upload(client: TestClient) -> None:
-    dev = client.post(
-        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
-    ).json()
+    dev = _sim_sensor(client)
     robot = client.post(
         "/api/v1/devices", json={"kind": "robot", "name": "ur", "backend": "sim"}
     ).json()
@@ -331,25 +344,14 @@ def test_devices_calibrations_and_csv_upload(client: TestClient) -> None:
     assert r.status_code == 201 and r.json()["force_r2"] is None
     _problem(client.post(f"/api/v1/devices/{robot['id']}/calibrations", json=cal), 422)
     csv = "delta_counts,force_n,deformation_mm\n0,0,0\n19000,10,2\n38000,20,4.1\n57000,30,6\n"
-    up = client.post(
-        f"/api/v1/devices/{dev['id']}/calibrations/upload",
-        files={"file": ("indent.csv", csv.encode(), "text/csv")},
-        data={"date": "2024-05-01"},
-    )
+    up = _upload_calibration(client, dev["id"], "indent.csv", csv.encode(), date="2024-05-01")
     assert up.status_code == 201, up.text
     assert up.json()["force_r2"] == pytest.approx(1.0) and up.json()["date"] == "2024-05-01"
     cid = up.json()["id"]
     assert client.get(f"/api/v1/calibrations/{cid}").json()["name"] == "indent"
     assert client.get(f"/api/v1/devices/{dev['id']}/calibrations").json()["total"] == 2
     bad = "delta_counts,force_n,deformation_mm\n0,0,0\n1,x,2\n2,2,3\n"
-    body = _problem(
-        client.post(
-            f"/api/v1/devices/{dev['id']}/calibrations/upload",
-            files={"file": ("bad.csv", bad.encode(), "text/csv")},
-        ),
-        422,
-        "bad.csv",
-    )
+    body = _problem(_upload_calibration(client, dev["id"], "bad.csv", bad.encode()), 422, "bad.csv")
     assert body["line"] == 3 and body["column"] == "force_n"
     # a campaign on this sensor uses its newest calibration
     c = client.post(
@@ -370,9 +372,7 @@ def test_an_implausible_calibration_is_refused_naming_the_slope(
 ) -> None:
     """A force slope of 0 would store a 200 N collision as a pass at 0 N: refused, nothing
     stored, and a campaign on the sensor keeps its last plausible calibration."""
-    dev = client.post(
-        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
-    ).json()
+    dev = _sim_sensor(client)
     good = {
         "name": "paper",
         "force_slope": 0.00052,
@@ -394,18 +394,10 @@ def test_an_implausible_calibration_is_refused_naming_the_slope(
 
 
 def test_an_uploaded_calibration_with_a_falling_force_line_is_refused(client: TestClient) -> None:
-    dev = client.post(
-        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
-    ).json()
+    dev = _sim_sensor(client)
     csv = "delta_counts,force_n,deformation_mm\n0,30,6\n19000,20,4\n38000,10,2\n57000,0,0\n"
-    body = _problem(
-        client.post(
-            f"/api/v1/devices/{dev['id']}/calibrations/upload",
-            files={"file": ("falling.csv", csv.encode(), "text/csv")},
-        ),
-        422,
-        "force_slope",
-    )
+    up = _upload_calibration(client, dev["id"], "falling.csv", csv.encode())
+    body = _problem(up, 422, "force_slope")
     assert "accepted" in body["detail"]
     assert client.get(f"/api/v1/devices/{dev['id']}/calibrations").json()["total"] == 0
 
@@ -413,15 +405,12 @@ def test_an_uploaded_calibration_with_a_falling_force_line_is_refused(client: Te
 def test_hostile_uploads_get_a_clean_422(client: TestClient, tmp_path: Path) -> None:
     """A non-UTF-8 calibration CSV names its line; a file named '..' is just a name; a bundle
     whose entry leaves the archive is refused naming the upload, never a server path."""
-    dev = client.post(
-        "/api/v1/devices", json={"kind": "sensor", "name": "arm", "backend": "sim"}
-    ).json()
-    url = f"/api/v1/devices/{dev['id']}/calibrations/upload"
+    dev = _sim_sensor(client)
     latin = "delta_counts,force_n,deformation_mm\n0,0,0\n19000,10,2\n1,\xb5,2\n".encode("latin-1")
-    body = _problem(client.post(url, files={"file": ("cal.csv", latin, "text/csv")}), 422)
+    body = _problem(_upload_calibration(client, dev["id"], "cal.csv", latin), 422)
     assert body["line"] == 4 and "UTF-8" in body["detail"]
     good = b"delta_counts,force_n,deformation_mm\n0,0,0\n19000,10,2\n38000,20,4.1\n"
-    assert client.post(url, files={"file": ("..", good, "text/csv")}).status_code == 201
+    assert _upload_calibration(client, dev["id"], "..", good).status_code == 201
     z = tmp_path / "evil.zip"
     with zipfile.ZipFile(z, "w") as out:
         out.writestr("../run.json", b"{}")

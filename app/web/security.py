@@ -20,12 +20,14 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from urllib.parse import urlsplit
 
 from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from app.web.problems import problem_response
 
 PAGE_CSP = (
     "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
@@ -93,23 +95,16 @@ class OriginCheckMiddleware:
         if source is None or _same_origin(source, headers.get("host", "")):
             await self.app(scope, receive, send)
             return
-        body = {
-            "type": "/problems/cross-origin",
-            "title": "Cross-origin request refused",
-            "status": 403,
-            "detail": f"header.origin: a {scope['method']} from {source!r} is not from this "
-            f"service ({headers.get('host', '')!r}); state changes must come from its own pages "
-            "or from a client that sends no Origin",
-            "instance": scope.get("path", ""),
-        }
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 403,
-                "headers": [(b"content-type", b"application/problem+json")],
-            }
+        response = problem_response(
+            Request(scope),
+            403,
+            "cross-origin",
+            "Cross-origin request refused",
+            f"header.origin: a {scope['method']} from {source!r} is not from this service "
+            f"({headers.get('host', '')!r}); state changes must come from its own pages or from "
+            "a client that sends no Origin",
         )
-        await send({"type": "http.response.body", "body": json.dumps(body).encode()})
+        await response(scope, receive, send)
 
 
 def _same_origin(source: str, host: str) -> bool:
