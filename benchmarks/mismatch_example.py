@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from app.bundles import write_case
-from app.core.effects_library import TissueRelaxationQLV
+from app.core.effects.tissue_relaxation import TissueRelaxationQLV
 from app.core.params import PlantParams
 from app.mismatch.simulate import simulate_case
 

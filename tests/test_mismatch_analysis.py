@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from app.core.effects import effect_ids, make_effect
-from app.core.effects_library import (
+from app.core.effects import (
     ALTERNATIVE_FORMS,
     CANDIDATE_IDS,
     CANDIDATES,
-    ContactDampingCombined,
-    ContactDampingKelvinVoigt,
-    TissueRelaxationProny,
+    LIBRARY,
+    effect_ids,
     effect_magnitude,
 )
+from app.core.effects.contact_damping import ContactDampingCombined, ContactDampingKelvinVoigt
+from app.core.effects.tissue_relaxation import TissueRelaxationProny
 from app.core.params import PlantParams
 from app.core.units import deg_to_rad
 from app.mismatch.analyse import MismatchAnalyser
@@ -98,30 +98,18 @@ def test_library_has_the_interface_ids_with_forms_ranges_and_signatures():
         assert all(cls.effect_id == eid for cls in ALTERNATIVE_FORMS[eid])
 
 
-FITTER_FORMS = {
-    "tissue_relaxation": {"g1": 0.2, "tau_s": 1.0},
-    "contact_damping": {"damping_s_per_m": 5.0},
-    "stribeck_friction": {"delta_torque_nm": 5.0, "stribeck_speed_rad_s": 0.04},
-    "cogging_ripple": {"cos_nm": 0.6, "sin_nm": -0.3, "wavenumber_per_rad": 200.0},
-    "joint_compliance": {"compliance_rad_per_nm": 5e-5},
-    "current_offset_drift": {"rate_a_per_s": 0.004},
-    "stream_latency": {"delay_s": 0.036},
-    "stop_latency": {"delay_s": np.array([0.05, 0.1, 0.07, 0.02])},
-    "foam_toe": {"toe_fraction": 0.6, "toe_length_m": 1.5e-3},
-    "sensor_creep": {"beta": 0.1, "tau_s": 2.0},
-}
+#: Each library effect's typical fitter-form parameters (its ``example``): every registered
+#: effect, so one added as a new file is checked here without editing this test.
+FITTER_FORMS = {k: c.example for k, c in LIBRARY.items()}
 
 
-@pytest.mark.parametrize("eid", [None, *IDS])
+@pytest.mark.parametrize("eid", [None, *LIBRARY])
 def test_replay_reproduces_the_twin_noise_free(eid):
     plant = PlantParams(**{**PLANT.__dict__, "current_noise_a": 0.0, "sensor_noise_counts": 0.0})
     params = FITTER_FORMS.get(eid, {})
     effects = []
     if eid:
-        kw = dict(params)
-        if eid == "joint_compliance":
-            kw.update(stiffness_a_n=9.0, stiffness_b_per_m=215.0, lever_arm_m=plant.lever_arm_m)
-        effects = [make_effect(eid, **kw)]
+        effects = [LIBRARY[eid].from_fit(dict(params), PLANT_BASE, plant.lever_arm_m)]
     runs = _runs(effects, plant=plant)
     base = dict(PLANT_BASE)
     pred = replay(runs, base, [EffectTerm(eid, params)] if eid else [])
@@ -129,6 +117,11 @@ def test_replay_reproduces_the_twin_noise_free(eid):
         assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
         assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
         assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0  # integer quantisation
+    if eid:  # and the effect changes what the baseline alone replays
+        alone = replay(runs, base, [])
+        assert any(
+            np.max(np.abs(p[ch] - a[ch])) > 0 for p, a in zip(pred, alone, strict=True) for ch in p
+        )
 
 
 def test_every_candidate_has_replay_physics_and_an_unknown_effect_is_refused():
@@ -192,7 +185,7 @@ def test_a_small_ripple_inside_the_noise_gate_is_still_named():
     """0.5 N·m of cogging lifts the current's RMS only to ≈ 1.04× its noise (inside the 1.1×
     gate) but over 10⁴ samples that is a χ² excess of hundreds: by default it is named, with a
     held-out gain and a warning; the strict gate calls the same case none."""
-    from app.core.effects_library import CoggingRipple
+    from app.core.effects.cogging_ripple import CoggingRipple
 
     plant = PlantParams(**{**vars(PLANT), "current_noise_a": 0.02})
     bundles = simulate_case(plant, SPEEDS, DRIFTS, seed=3, effects=[CoggingRipple(0.5, 0.0, 248)])

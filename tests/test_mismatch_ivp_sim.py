@@ -31,7 +31,6 @@ FORBIDDEN = {
     "app.core.twin",
     "app.core.physics",
     "app.core.effects",
-    "app.core.effects_library",
     "app.core.control",
     "app.core.params",
     "app.core.geometry",

@@ -243,17 +243,17 @@ def test_the_motion_lead_shifts_the_replayed_motion_in_time():
 
 def test_the_two_mass_link_rings_like_a_damped_oscillator():
     """The joint_compliance extension's link: ë + 2ζω·ė + ω²·e = q̈_motor from rest."""
-    from app.mismatch.replay import _link_dynamics
+    from app.core.effects.joint_compliance import link_dynamics
 
     inertia, rho, k, zeta = 6.0, 0.8, 2.0e4, 0.3
     p = {"compliance_rad_per_nm": 1.0 / k, "link_inertia_fraction": rho, "damping_ratio": zeta}
     step = np.full(3000, 0.5)  # rad/s² from t = 0 (3 s at 1 ms)
-    e, edd = _link_dynamics(step, inertia, p)
+    e, edd = link_dynamics(step, inertia, p, 1e-3)
     static = 0.5 * rho * inertia / k  # the link's inertial load J_l·a on the spring (rad)
     assert e[-1] == pytest.approx(static, rel=1e-6)
     overshoot = np.exp(-zeta * np.pi / np.sqrt(1.0 - zeta**2))
     assert e.max() / static - 1.0 == pytest.approx(overshoot, rel=0.02)
     assert abs(edd[-1]) < 1e-9
     # no link mass: the quasi-static series spring alone (no dynamic part)
-    e0, edd0 = _link_dynamics(step, inertia, {**p, "link_inertia_fraction": 0.0})
+    e0, edd0 = link_dynamics(step, inertia, {**p, "link_inertia_fraction": 0.0}, 1e-3)
     assert not e0.any() and not edd0.any()

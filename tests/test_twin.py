@@ -7,7 +7,8 @@ import pytest
 
 from app.core import physics
 from app.core.control import PIDGains
-from app.core.effects import TissueRelaxation, effect_ids, make_effect
+from app.core.effects import effect_ids, make_effect
+from app.core.effects.tissue_relaxation import TissueRelaxation
 from app.core.filters import causal_median
 from app.core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2
 from app.core.params import PlantParams, twin_device_calibration

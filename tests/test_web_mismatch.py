@@ -21,7 +21,7 @@ from fastapi.testclient import TestClient
 from typer.testing import CliRunner
 
 from app.bundles import write_case
-from app.core.effects_library import TissueRelaxationProny
+from app.core.effects.tissue_relaxation import TissueRelaxationProny
 from app.core.params import PlantParams
 from app.core.units import deg_to_rad
 from app.jobs import mismatch as mj

@@ -402,7 +402,7 @@ def fmt(value: Any, sig: int = 3, unit: str = "") -> str:
 def effect_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Per selected effect: id, title, ΔBIC, held-out gain, magnitude, explanation and its
     parameters (value, 1 SD, unit, reference range, plausible)."""
-    from app.core.effects_library import CANDIDATES
+    from app.core.effects import CANDIDATES
 
     out = []
     for e in result.get("effects") or []:

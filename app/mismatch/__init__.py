@@ -5,5 +5,5 @@ Modules: :mod:`.replay` (deterministic vectorised replay of recorded runs), :mod
 (:class:`~app.mismatch.fit.TwinFit`), :mod:`.locate` (phases, significance, windows),
 :mod:`.analyse` (:class:`~app.mismatch.analyse.MismatchAnalyser`, :func:`analyse_case`),
 :mod:`.report` (HTML), :mod:`.simulate` (twin → bundles), :mod:`.bench` (benchmark),
-:mod:`.cli` (Typer commands). The candidate effects live in :mod:`app.core.effects_library`.
+:mod:`.cli` (Typer commands). The candidate effects live in :mod:`app.core.effects`, one file each.
 """

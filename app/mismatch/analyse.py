@@ -45,15 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bundles import RunBundle, read_case
-from ..core.effects import make_effect
-from ..core.effects_library import (
-    CANDIDATE_IDS,
-    CANDIDATES,
-    ContactDampingCombined,
-    SensorCreepTwoTerm,
-    TissueRelaxationProny,
-    effect_magnitude,
-)
+from ..core.effects import CANDIDATE_IDS, CANDIDATES, LIBRARY, effect_magnitude
 from ._blas import single_threaded_blas
 from .fit import (
     EFFECT_NULLS,
@@ -650,10 +642,13 @@ class MismatchAnalyser:
         return out
 
 
-#: Smallest timing effect the analysis names (parameter, s): below half a robot cycle (stop
-#: latency) or one sensor sample (stream latency) a delay cannot be told from the recording's
-#: own time discretisation and the fitted clock offset.
-MIN_RESOLVED_DELAY_S: Mapping[str, float] = {"stop_latency": 0.005, "stream_latency": 0.004}
+#: Smallest timing effect the analysis names (parameter ``delay_s``, s): each timing effect's
+#: ``min_resolved_delay_s`` — below half a robot cycle (stop latency) or one sensor sample
+#: (stream latency) a delay cannot be told from the recording's own time discretisation and the
+#: fitted clock offset.
+MIN_RESOLVED_DELAY_S: Mapping[str, float] = {
+    k: c.min_resolved_delay_s for k, c in LIBRARY.items() if c.min_resolved_delay_s is not None
+}
 
 
 def _below_resolution(cid: str, fit: TwinFit) -> bool:
@@ -671,25 +666,10 @@ def _rms(residuals) -> dict[str, float]:
 
 
 def _effect_for(cid, params, per_run, base, runs):
-    """A twin effect (fitter form) with fitted parameters, e.g. for its magnitude."""
+    """A twin effect (fitter form, or its extended form) with fitted parameters, e.g. for its
+    magnitude."""
     kw = {**params, **{k: np.asarray(v) for k, v in per_run.items()}}
-    if cid == "tissue_relaxation" and "g2" in kw:
-        g1, g2 = min(kw["g1"], 0.98), min(kw["g2"], 0.98 - min(kw["g1"], 0.98))
-        return TissueRelaxationProny(g1, kw["tau_s"], g2, kw["tau2_s"])
-    if cid == "sensor_creep" and "beta2" in kw:
-        return SensorCreepTwoTerm(kw["beta"], kw["tau_s"], kw["beta2"], kw["tau2_s"])
-    if cid == "contact_damping" and "linear_n_s_per_m" in kw:
-        return ContactDampingCombined(kw["damping_s_per_m"], kw["linear_n_s_per_m"])
-    if cid == "joint_compliance":
-        # the two-mass extension's link leaves the static deflection (the magnitude) alone
-        kw.pop("link_inertia_fraction", None)
-        kw.pop("damping_ratio", None)
-        kw.update(
-            stiffness_a_n=base["stiffness_a_n"],
-            stiffness_b_per_m=base["stiffness_b_per_m"],
-            lever_arm_m=runs[0].lever_arm_m,
-        )
-    return make_effect(cid, **kw)
+    return LIBRARY[cid].from_fit(kw, base, runs[0].lever_arm_m)
 
 
 def stop_latency_guess(runs: Sequence[RunData]) -> tuple[list[float], float]:
@@ -761,66 +741,7 @@ def plausibility(cid: str, params: Mapping[str, float]) -> dict:
 def explanation(cid: str, p: Mapping[str, float], u: Mapping[str, float]) -> str:
     """One plain-language paragraph on the effect with its fitted parameters."""
     info = CANDIDATES[cid]
-
-    def pm(name: str, fmt: str = ".3g", scale: float = 1.0) -> str:
-        return f"{p[name] * scale:{fmt}} ± {u.get(name, float('nan')) * scale:{fmt}}"
-
-    specific = {
-        "tissue_relaxation": lambda: (
-            f"About {pm('g1', '.2f', 100)} % of the surrogate's elastic force relaxes with a time "
-            f"constant of {pm('tau_s', '.2f')} s, so during the hold the force decays at fixed "
-            "position and the robot's current follows it down."
-        ),
-        "contact_damping": lambda: (
-            f"The contact force rises by {pm('damping_s_per_m', '.2f')} × the indentation rate "
-            "(s/m) relative to the elastic force: at 40 mm/s that is "
-            f"{p['damping_s_per_m'] * 4:.1f} % more force while loading, lost when the robot stops."
-            + (
-                f" A viscous part of {pm('linear_n_s_per_m', '.3g')} N·s/m adds "
-                f"{p['linear_n_s_per_m'] * 0.04:.2f} N at 40 mm/s from first touch on."
-                if "linear_n_s_per_m" in p
-                else ""
-            )
-        ),
-        "stribeck_friction": lambda: (
-            "Friction exceeds Coulomb + viscous by up to "
-            f"{pm('delta_torque_nm', '.2f')} N·m at low "
-            f"speed, fading over a Stribeck speed of {pm('stribeck_speed_rad_s', '.3f')} rad/s, so "
-            "the free-motion current is not affine in the set speed."
-        ),
-        "cogging_ripple": lambda: (
-            f"A torque ripple of {np.hypot(p['cos_nm'], p['sin_nm']):.2f} N·m repeats every "
-            f"{360.0 / p['wavenumber_per_rad']:.2f}° of joint angle "
-            f"(wavenumber {pm('wavenumber_per_rad', '.1f')} rad⁻¹): the current ripples at a "
-            "frequency proportional to speed."
-        ),
-        "joint_compliance": lambda: (
-            f"The joint deflects {pm('compliance_rad_per_nm', '.2e')} rad per N·m (stiffness "
-            f"{1.0 / max(p['compliance_rad_per_nm'], 1e-12):.3g} N·m/rad): under load the link "
-            "and the surrogate move less than the motor angle says."
-        ),
-        "current_offset_drift": lambda: (
-            f"The current reading's offset drifts by {pm('rate_a_per_s', '.2f', 1000)} mA/s "
-            "during each run, beyond the injected drift; the force sensor does not see it."
-        ),
-        "stream_latency": lambda: (
-            f"The sensor stream lags the robot stream by {pm('delay_s', '.1f', 1000)} ms: the "
-            "sensor's onset and stop come later than the current's."
-        ),
-        "stop_latency": lambda: (
-            f"Braking starts on average {pm('delay_s', '.0f', 1000)} ms after the stop command, "
-            "so the robot travels further into the surrogate after the stop."
-        ),
-        "foam_toe": lambda: (
-            f"At first touch the foam carries only {100 * (1 - p['toe_fraction']):.0f} % of the "
-            f"stiffening curve's force, recovering over {pm('toe_length_m', '.2f', 1000)} mm of "
-            "indentation: contact looks late and soft."
-        ),
-        "sensor_creep": lambda: (
-            f"The sensor reading creeps by {pm('beta', '.1f', 100)} % of the force with a time "
-            f"constant of {pm('tau_s', '.2f')} s while the force (and the current) stay constant."
-        ),
-    }[cid]()
+    specific = LIBRARY[cid].describe(p, u)
     return f"{info.title[0].upper()}{info.title[1:]}. {specific} ({info.description})"
 
 

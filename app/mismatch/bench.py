@@ -21,27 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from ..bundles import write_case
-from ..core.effects import Effect, make_effect
-from ..core.effects_library import (
+from ..core.effects import (
     CANDIDATE_IDS,
-    CoggingRippleHarmonics,
-    ContactDampingKelvinVoigt,
-    CurrentOffsetDriftThermal,
-    FoamToePiecewise,
-    JointComplianceStiffening,
-    SensorCreepLogarithmic,
-    SensorCreepTwoTerm,
-    StopLatencyJitter,
-    StreamLatencyAveraging,
-    StribeckFrictionExponent,
-    TissueRelaxationProny,
-    TissueRelaxationQLV,
+    Effect,
+    SampleContext,
     effect_magnitude,
+    library_effect,
+    stack_order,
 )
 from ..core.geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_kg_m2
 from ..core.params import PlantParams
 from ..core.units import deg_to_rad
-from .replay import CONTACT_ORDER
 from .signature import DETECTABLE_SNR, case_detectable, noise_sigmas, signature_snr
 
 KINDS = ("null", "single", "pair")
@@ -113,71 +103,22 @@ def draw_recording(rng: np.random.Generator) -> dict[str, float]:
 def draw_effect(
     effect_id: str, rng: np.random.Generator, plant: PlantParams, speeds_rad_s, alt: bool
 ) -> Effect:
-    """One concealed effect with random parameters (``alt``: in an alternative form)."""
-    u = rng.uniform
-    sgn = float(rng.choice([-1.0, 1.0]))
-    a, b, r = float(plant.stiffness_a_n), float(plant.stiffness_b_per_m), float(plant.lever_arm_m)
-    if effect_id == "tissue_relaxation":
-        if not alt:
-            return make_effect(effect_id, g1=u(0.1, 0.35), tau_s=u(0.3, 4.0))
-        if rng.random() < 0.5:
-            return TissueRelaxationProny(u(0.05, 0.2), u(0.1, 0.8), u(0.05, 0.2), u(2.0, 8.0))
-        return TissueRelaxationQLV(u(0.15, 0.4), u(0.05, 0.3), u(3.0, 10.0))
-    if effect_id == "contact_damping":
-        if not alt:
-            return make_effect(effect_id, damping_s_per_m=u(2.0, 8.0))
-        return ContactDampingKelvinVoigt(u(80.0, 300.0))
-    if effect_id == "stribeck_friction":
-        d, vs = u(3.0, 10.0), u(0.02, 0.06)
-        if not alt:
-            return make_effect(effect_id, delta_torque_nm=d, stribeck_speed_rad_s=vs)
-        ex = u(0.5, 0.8) if rng.random() < 0.5 else u(1.3, 2.0)
-        return StribeckFrictionExponent(d, vs, ex)
-    if effect_id == "cogging_ripple":
-        amp, ph, n = u(0.5, 1.5), u(-np.pi, np.pi), u(150.0, 250.0)
-        if not alt:
-            return make_effect(
-                effect_id, cos_nm=amp * np.cos(ph), sin_nm=amp * np.sin(ph), wavenumber_per_rad=n
-            )
-        return CoggingRippleHarmonics(
-            [amp, amp * u(0.2, 0.5), amp * u(0.1, 0.3)], [ph, u(-np.pi, np.pi), u(-np.pi, np.pi)], n
-        )
-    if effect_id == "joint_compliance":
-        law = {"stiffness_a_n": a, "stiffness_b_per_m": b, "lever_arm_m": r}
-        if not alt:
-            return make_effect(effect_id, compliance_rad_per_nm=u(3e-5, 1e-4), **law)
-        c1 = u(6e-5, 1.2e-4)
-        return JointComplianceStiffening(c1, c1 * u(0.3, 0.6), u(5.0, 15.0), **law)
-    if effect_id == "current_offset_drift":
-        if not alt:
-            return make_effect(effect_id, rate_a_per_s=sgn * u(0.003, 0.01))
-        return CurrentOffsetDriftThermal(sgn * u(0.04, 0.1), u(2.0, 8.0))
-    if effect_id == "stream_latency":
-        if not alt:
-            return make_effect(effect_id, delay_s=u(0.02, 0.08))
-        return StreamLatencyAveraging(u(0.01, 0.05), u(0.02, 0.06))
-    if effect_id == "stop_latency":
-        if not alt:
-            return make_effect(effect_id, delay_s=u(0.03, 0.12))
-        n = len(speeds_rad_s)
-        return StopLatencyJitter(u(0.03, 0.1), u(2.0, 8.0), speeds_rad_s, rng.normal(0, 0.005, n))
-    if effect_id == "foam_toe":
-        f, x = u(0.5, 0.85), u(1e-3, 3e-3)
-        if not alt:
-            return make_effect(effect_id, toe_fraction=f, toe_length_m=x)
-        return FoamToePiecewise(f, x)
-    if effect_id == "sensor_creep":
-        if not alt:
-            return make_effect(effect_id, beta=u(0.05, 0.2), tau_s=u(0.5, 4.0))
-        if rng.random() < 0.5:
-            return SensorCreepTwoTerm(u(0.03, 0.1), u(0.2, 1.0), u(0.03, 0.1), u(2.0, 8.0))
-        return SensorCreepLogarithmic(u(0.08, 0.25), u(0.1, 0.5), u(4.0, 12.0))
-    raise ValueError(f"unknown effect {effect_id!r}")
+    """One concealed effect with random parameters (``alt``: in an alternative form): the
+    effect's own :meth:`~app.core.effects.LibraryEffect.sample`, after the random sign every
+    draw takes (so a case's draws do not depend on which effects it conceals)."""
+    sign = float(rng.choice([-1.0, 1.0]))
+    ctx = SampleContext(
+        sign=sign,
+        stiffness_a_n=float(plant.stiffness_a_n),
+        stiffness_b_per_m=float(plant.stiffness_b_per_m),
+        lever_arm_m=float(plant.lever_arm_m),
+        speeds_rad_s=speeds_rad_s,
+    )
+    return library_effect(effect_id).sample(rng, ctx, alt)
 
 
 def _order(effects: Sequence[Effect]) -> list[Effect]:
-    rank = {eid: i for i, eid in enumerate(CONTACT_ORDER)}
-    return sorted(effects, key=lambda e: rank.get(e.effect_id, -1))
+    return stack_order(effects)
 
 
 SIMULATORS = ("twin", "ivp")

@@ -28,11 +28,11 @@ and an added viscous b (τ_c = 0). Either way two friction parameters.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..core.effects import LIBRARY, ParamSpec
 from ..core.physics import identified_friction_torque_nm
 from .replay import (
     BASELINE_PARAMETERS,
@@ -50,21 +50,6 @@ NOISE_FLOORS: Mapping[str, float] = {
     "velocity": 2e-4,
     "sensor": 20.0,
 }
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """A free parameter: bounds, start, log-scaled in the optimiser, per run or shared."""
-
-    name: str
-    unit: str
-    low: float
-    high: float
-    init: float
-    log: bool = False
-    per_run: bool = False
-    #: Gaussian prior (mean, SD) added to the residuals, or None.
-    prior: tuple[float, float] | None = None
 
 
 #: Baseline presets of the analysis (friction form; see the module docstring).
@@ -98,79 +83,32 @@ MOTION_LEAD_BOUNDS_S = (-0.005, 0.001)
 HELD_OUT_NUISANCE_NFEV = 10
 
 
-#: Fitter-side parameters of each candidate (bounds wider than the physical ranges). Starts
-#: at a small typical amplitude: from its null (amplitude 0) every candidate can only improve,
-#: and on a clean single-relaxation case two extra effects then passed (tried and reverted).
-EFFECT_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
-    "tissue_relaxation": (
-        ParamSpec("g1", "1", 0.0, 0.95, 0.1),
-        ParamSpec("tau_s", "s", 0.02, 40.0, 1.5, log=True),
-    ),
-    "contact_damping": (ParamSpec("damping_s_per_m", "s/m", 0.0, 200.0, 2.0),),
-    "stribeck_friction": (
-        ParamSpec("delta_torque_nm", "N·m", 0.0, 60.0, 3.0),
-        ParamSpec("stribeck_speed_rad_s", "rad/s", 0.002, 0.5, 0.04, log=True),
-    ),
-    "cogging_ripple": (
-        ParamSpec("cos_nm", "N·m", -10.0, 10.0, 0.0),
-        ParamSpec("sin_nm", "N·m", -10.0, 10.0, 0.0),
-        ParamSpec("wavenumber_per_rad", "1/rad", 60.0, 500.0, 200.0),
-    ),
-    "joint_compliance": (ParamSpec("compliance_rad_per_nm", "rad/(N·m)", 0.0, 1e-3, 0.0),),
-    "current_offset_drift": (ParamSpec("rate_a_per_s", "A/s", -0.1, 0.1, 0.0),),
-    "stream_latency": (ParamSpec("delay_s", "s", 0.0, 0.4, 0.005),),
-    "stop_latency": (ParamSpec("delay_s", "s", 0.0, 0.5, 0.0, per_run=True),),
-    "foam_toe": (
-        ParamSpec("toe_fraction", "1", 0.0, 0.99, 0.5),
-        ParamSpec("toe_length_m", "m", 1e-4, 8e-3, 1.5e-3, log=True),
-    ),
-    "sensor_creep": (
-        ParamSpec("beta", "1", -0.6, 0.6, 0.03),
-        ParamSpec("tau_s", "s", 0.03, 40.0, 2.0, log=True),
-    ),
-}
-
+#: Fitter-side parameters of each candidate (each effect's ``fit_params``: bounds wider than
+#: the physical ranges). Starts at a small typical amplitude: from its null (amplitude 0) every
+#: candidate can only improve, and on a clean single-relaxation case two extra effects then
+#: passed (tried and reverted).
+EFFECT_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {k: c.fit_params for k, c in LIBRARY.items()}
 
 #: Each candidate's nested null (the baseline exactly) where its start above is not: the
 #: screening also starts there, since a typical amplitude on top of a baseline that absorbed
 #: part of the effect needs more iterations to unwind than a screen has (a ``contact_damping``
 #: screen from 2 s/m lost ΔBIC 1,700 in 5 evaluations where the null start gained 960).
 EFFECT_NULLS: Mapping[str, Mapping[str, float]] = {
-    "tissue_relaxation": {"g1": 0.0},
-    "contact_damping": {"damping_s_per_m": 0.0},
-    "stribeck_friction": {"delta_torque_nm": 0.0},
-    "stream_latency": {"delay_s": 0.0},
-    "foam_toe": {"toe_fraction": 0.0},
-    "sensor_creep": {"beta": 0.0},
+    k: c.fit_null for k, c in LIBRARY.items() if c.fit_null
 }
-
 
 #: Second terms the fitter may add to a selected effect when its own form leaves a residual
 #: (form refinement; not a new effect).
 EXTENSION_SPECS: Mapping[str, tuple[ParamSpec, ...]] = {
-    "tissue_relaxation": (
-        ParamSpec("g2", "1", 0.0, 0.9, 0.0),
-        ParamSpec("tau2_s", "s", 0.02, 40.0, 6.0, log=True),
-    ),
-    "sensor_creep": (
-        ParamSpec("beta2", "1", -0.6, 0.6, 0.0),
-        ParamSpec("tau2_s", "s", 0.03, 40.0, 6.0, log=True),
-    ),
-    # a viscous (Kelvin–Voigt) part beside the force-proportional one: damping present at
-    # first touch, where the elastic force and with it λ·F·ẋ are still ≈ 0
-    "contact_damping": (ParamSpec("linear_n_s_per_m", "N·s/m", 0.0, 2000.0, 20.0),),
-    # the link as a second mass on the gear spring (two-mass joint: current rings at the stop)
-    "joint_compliance": (
-        ParamSpec("link_inertia_fraction", "1", 0.0, 0.95, 0.5),
-        ParamSpec("damping_ratio", "1", 0.05, 2.0, 0.5),
-    ),
+    k: c.fit_extension for k, c in LIBRARY.items() if c.fit_extension
 }
-
 
 #: Candidates whose extension is another mechanism rather than a second term: the analysis
 #: also screens them in that form before they are selected (a two-mass joint's current rings
 #: at the stop; the quasi-static series spring alone gains nothing there).
-NEW_IN_EXTENDED_FORM: tuple[str, ...] = ("joint_compliance", "contact_damping")
+NEW_IN_EXTENDED_FORM: tuple[str, ...] = tuple(
+    k for k, c in LIBRARY.items() if c.new_in_extended_form
+)
 
 
 def effect_specs(effect_id: str, extended: bool = False) -> tuple[ParamSpec, ...]:

@@ -14,6 +14,10 @@ Position, indentation, force, current and sensor counts then follow on whole arr
 replay of a case costs milliseconds. The formulas reproduce :func:`app.core.twin.simulate`
 noise-free, sample for sample (tested), including the fitter forms of the library's effects.
 A non-integer stop delay blends the two neighbouring 1 ms solutions, which keeps the fit smooth.
+Each effect's part of the replay is its own ``replay_*`` hook
+(:class:`~app.core.effects.LibraryEffect`), applied at its stage: the stop delay, the elastic
+law (and link dynamics), the contact force, the joint torque, the current reading, the sensor
+stream.
 
 Channels (per run): ``current`` (raw joint-1 current, A, robot cycle), ``position`` (q, rad),
 ``velocity`` (q̇, rad/s), ``sensor`` (Δcounts from the unloaded baseline, sensor rate).
@@ -25,10 +29,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import cont2discrete, lfilter, ss2tf
+from scipy.signal import lfilter
 
 from ..bundles import RunBundle
-from ..core.effects_library import _series_spring_force
+from ..core.effects import CONTACT_ORDER, LIBRARY
 from ..core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2
 from ..core.params import PlantParams
 from ..core.physics import friction_torque_nm
@@ -483,21 +487,28 @@ class EffectTerm:
     params: Mapping[str, float | np.ndarray]
 
 
-CONTACT_ORDER = ("joint_compliance", "foam_toe", "contact_damping", "tissue_relaxation")
+#: The effect ids :func:`replay` has physics for (every library effect: each has the replay
+#: hook of its stage); any other id is refused (a term the replay skipped would make a
+#: candidate fit as "no change" and look absent).
+REPLAYED_EFFECTS = frozenset(LIBRARY)
 
-#: The effect ids :func:`replay` has physics for; any other id is refused (a term the replay
-#: skipped would make a candidate fit as "no change" and look absent).
-REPLAYED_EFFECTS = frozenset(
-    {
-        *CONTACT_ORDER,
-        "stop_latency",
-        "stribeck_friction",
-        "cogging_ripple",
-        "current_offset_drift",
-        "stream_latency",
-        "sensor_creep",
-    }
-)
+#: Library ids by replay stage, in the order the replay applies them.
+_BY_STAGE = {
+    stage: tuple(
+        k
+        for k in (CONTACT_ORDER if stage in ("elastic", "contact") else LIBRARY)
+        if LIBRARY[k].replay_stage == stage
+    )
+    for stage in ("stop", "elastic", "contact", "torque", "current", "sensor")
+}
+
+
+def _terms(eff, stage: str) -> list[str]:
+    return [k for k in _BY_STAGE[stage] if k in eff]
+
+
+def _key(eff, ids) -> tuple:
+    return tuple((eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items()))) for eid in ids)
 
 
 def replay(
@@ -568,9 +579,16 @@ def _per_run(value, i: int) -> float:
     return float(a) if a.ndim == 0 else float(a[i])
 
 
+def _stop_delay(eff, i: int) -> float:
+    ids = _terms(eff, "stop")
+    if not ids:
+        return 0.0
+    return sum(LIBRARY[k].replay_stop_delay(eff[k], i) for k in ids)
+
+
 def _replay_run(i, run, base, eff, tau_v, accel, cache):
     a_stop = base["stop_decel_rad_s2"]
-    delay = _per_run(eff["stop_latency"]["delay_s"], i) if "stop_latency" in eff else 0.0
+    delay = _stop_delay(eff, i)
     tau1 = float(base["servo_prefilter_s"])
     lead = float(base["motion_lead_s"])
     q0 = float(run.q_rad[0]) + _per_run(base["start_angle_offset_rad"], i)
@@ -592,11 +610,7 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     )
     kin_key = ("kin", qd_key, q0)
     q, qd, qdd = _cached(cache, kin_key, lambda: _integrate(qd_full, q0))
-    contact = tuple(
-        (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
-        for eid in CONTACT_ORDER
-        if eid in eff
-    )
+    contact = _key(eff, [*_terms(eff, "elastic"), *_terms(eff, "contact")])
     q_contact = base["contact_angle_rad"] + _per_run(base["encoder_offset_rad"], i)
     f_key = (
         "force",
@@ -606,29 +620,26 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
         base["stiffness_b_per_m"],
         contact,
     )
-    jc = eff.get("joint_compliance", {})
-    two_mass = "link_inertia_fraction" in jc
-    if two_mass:
-        # the link as a second mass on the gear spring: its dynamic deflection e (rad) and
-        # acceleration ë, driven by the motor's q̈ (the static deflection is the series spring's)
-        e_d, edd_d = _cached(
+    link = None
+    for eid in _terms(eff, "elastic"):
+        # e.g. the link as a second mass on the gear spring: its dynamic deflection e (rad) and
+        # acceleration ë, driven by the motor's q̈ (the static deflection is the elastic law's)
+        link = _cached(
             cache,
-            ("link", kin_key, base["inertia_kg_m2"], tuple(sorted(jc.items()))),
-            lambda: _link_dynamics(qdd, base["inertia_kg_m2"], jc),
+            ("link", kin_key, base["inertia_kg_m2"], _key(eff, [eid])),
+            lambda eid=eid: LIBRARY[eid].replay_link(
+                qdd, base["inertia_kg_m2"], eff[eid], PHYSICS_DT_S
+            ),
         )
-        q_link = q - e_d
-    else:
-        q_link = q
+        if link is not None:
+            break
+    q_link = q if link is None else q - link[0]
     force = _cached(cache, f_key, lambda: _contact_force(run, q_link, q_contact, base, eff))
 
     rk = run.robot_k
     qd_r = qd[rk]
     q_r = q[rk]
-    torque_terms = tuple(
-        (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
-        for eid in ("stribeck_friction", "cogging_ripple")
-        if eid in eff
-    )
+    torque_terms = _key(eff, _terms(eff, "torque"))
     t_key = (
         "torque",
         kin_key,
@@ -647,18 +658,14 @@ def _replay_run(i, run, base, eff, tau_v, accel, cache):
     current = (base["inertia_kg_m2"] * qdd[rk] + torque + run.lever_arm_m * force[rk]) / base[
         "torque_constant_nm_per_a"
     ] + base["current_offset_a"]
-    if two_mass:
+    if link is not None:
         # the motor's torque carries the link's inertial lag: τ = J·q̈_m − J_l·ë + …
-        j_link = float(jc["link_inertia_fraction"]) * base["inertia_kg_m2"]
+        _, edd_d, j_link = link
         current = current - j_link * edd_d[rk] / base["torque_constant_nm_per_a"]
-    if "current_offset_drift" in eff:
-        current = current + eff["current_offset_drift"]["rate_a_per_s"] * run.t_s
+    for eid in _terms(eff, "current"):
+        current = LIBRARY[eid].replay_current(current, run.t_s, eff[eid])
 
-    sensor_terms = tuple(
-        (eid, tuple(sorted((k, float(v)) for k, v in eff[eid].items())))
-        for eid in ("stream_latency", "sensor_creep")
-        if eid in eff
-    )
+    sensor_terms = _key(eff, _terms(eff, "sensor"))
     s_key = ("sensor", f_key, base["clock_offset_s"], sensor_terms)
     f_s = _cached(cache, s_key, lambda: _sensor_side(run, force, base["clock_offset_s"], eff))
     counts = base["sensor_gain_counts_per_n"] * f_s
@@ -680,34 +687,16 @@ def _joint_torque(qd_r, q_r, base, eff) -> np.ndarray:
         base["viscous_friction_nm_s_per_rad"],
         base["identified_friction_scale"],
     )
-    if "stribeck_friction" in eff:
-        p = eff["stribeck_friction"]
-        curve = p["delta_torque_nm"] * np.exp(-np.abs(qd_r) / p["stribeck_speed_rad_s"])
-        torque = torque + np.where(qd_r != 0.0, curve * np.sign(qd_r), 0.0)
-    if "cogging_ripple" in eff:
-        p = eff["cogging_ripple"]
-        ph = p["wavenumber_per_rad"] * q_r
-        torque = torque + p["cos_nm"] * np.cos(ph) + p["sin_nm"] * np.sin(ph)
+    for eid in _terms(eff, "torque"):
+        torque = LIBRARY[eid].replay_torque(torque, q_r, qd_r, eff[eid])
     return torque
 
 
 def _sensor_side(run: RunData, force: np.ndarray, clock_offset_s: float, eff) -> np.ndarray:
     """The force the sensor reports at its samples (N): clock offset, then the sensor effects."""
     f_s = _sensor_force(run, force, clock_offset_s)
-    if "stream_latency" in eff:
-        d = eff["stream_latency"]["delay_s"]
-        f_s = np.interp(run.sensor_t_s - d, run.sensor_t_s, f_s, left=0.0)
-    if "sensor_creep" in eff:
-        p = eff["sensor_creep"]
-        dt_s = float(np.median(np.diff(run.sensor_t_s))) if run.sensor_t_s.size > 1 else 4e-3
-        terms = [(p["beta"], p["tau_s"])]
-        if "beta2" in p:
-            terms.append((p["beta2"], p["tau2_s"]))
-        out = f_s
-        for beta, tau in terms:
-            alpha = -np.expm1(-dt_s / tau)
-            out = out + beta * lfilter([alpha], [1.0, alpha - 1.0], f_s)
-        f_s = out
+    for eid in _terms(eff, "sensor"):
+        f_s = LIBRARY[eid].replay_sensor(f_s, run.sensor_t_s, eff[eid])
     return f_s
 
 
@@ -731,62 +720,18 @@ def _on_grid(run: RunData) -> bool:
     return cached
 
 
-def _link_dynamics(qdd_motor: np.ndarray, inertia_kg_m2: float, p) -> tuple[np.ndarray, np.ndarray]:
-    """Dynamic deflection e (rad) and its acceleration ë (rad/s²) of a link of inertia
-    ρ·J on the gear spring k = 1/compliance with damping ratio ζ, at every physics step:
-    ë + 2ζω·ė + ω²·e = q̈_motor, ω² = k / (ρ·J), from rest; exact (zero-order hold) per 1 ms
-    step. The contact's own stiffness on the link (≪ k at small force) is left out."""
-    rho = float(p["link_inertia_fraction"])
-    comp = float(p["compliance_rad_per_nm"])
-    n = qdd_motor.size
-    if rho <= 0.0 or comp <= 0.0:
-        return np.zeros(n), np.zeros(n)
-    w2 = 1.0 / (comp * rho * inertia_kg_m2)
-    w = np.sqrt(w2)
-    zeta = float(p["damping_ratio"])
-    a = np.array([[0.0, 1.0], [-w2, -2.0 * zeta * w]])
-    b = np.array([[0.0], [1.0]])
-    ad, bd, *_ = cont2discrete((a, b, np.eye(2), np.zeros((2, 1))), PHYSICS_DT_S, method="zoh")
-    # two outputs (e, ė) of one state-space filter, as transfer functions for lfilter
-    e = _ss_output(ad, bd, np.array([[1.0, 0.0]]), qdd_motor)
-    ed = _ss_output(ad, bd, np.array([[0.0, 1.0]]), qdd_motor)
-    edd = qdd_motor - 2.0 * zeta * w * ed - w2 * e
-    return e, edd
-
-
-def _ss_output(ad, bd, c, u) -> np.ndarray:
-    num, den = ss2tf(ad, bd, c, np.zeros((1, 1)))
-    return lfilter(np.ravel(num), den, u)
-
-
 def _contact_force(
     run: RunData, q: np.ndarray, q_contact: float, base: Mapping[str, float], eff
 ) -> np.ndarray:
+    """The contact force (N) on the physics grid: the elastic law a·(e^{b·x} − 1) (or an
+    ``elastic`` effect's), then the ``contact`` effects in :data:`CONTACT_ORDER`."""
     a, b = base["stiffness_a_n"], base["stiffness_b_per_m"]
     x = np.maximum(0.0, run.lever_arm_m * (q - q_contact))
-    if "joint_compliance" in eff:
-        s = run.lever_arm_m**2 * eff["joint_compliance"]["compliance_rad_per_nm"]
-        f = _series_spring_force(x, a, b, s)
+    elastic = _terms(eff, "elastic")
+    if elastic:
+        f = LIBRARY[elastic[0]].replay_elastic(x, a, b, run.lever_arm_m, eff[elastic[0]])
     else:
         f = a * np.expm1(b * x)
-    if "foam_toe" in eff:
-        p = eff["foam_toe"]
-        f = f * (1.0 - p["toe_fraction"] * np.exp(-x / p["toe_length_m"]))
-    if "contact_damping" in eff:
-        p = eff["contact_damping"]
-        xd = np.diff(x, prepend=0.0) / PHYSICS_DT_S
-        f = f * (1.0 + p["damping_s_per_m"] * xd)
-        if "linear_n_s_per_m" in p:  # the extended form's viscous part, in contact only
-            f = f + np.where(x > 0.0, p["linear_n_s_per_m"] * xd, 0.0)
-        f = np.maximum(f, 0.0)
-    if "tissue_relaxation" in eff:
-        p = eff["tissue_relaxation"]
-        df = np.diff(f, prepend=0.0)
-        terms = [(p["g1"], p["tau_s"])]
-        if "g2" in p:
-            terms.append((p["g2"], p["tau2_s"]))
-        out = f * (1.0 - sum(g for g, _ in terms))
-        for g, tau in terms:
-            out = out + lfilter([g], [1.0, -np.exp(-PHYSICS_DT_S / tau)], df)
-        f = out
+    for eid in _terms(eff, "contact"):
+        f = LIBRARY[eid].replay_contact(f, x, eff[eid], PHYSICS_DT_S)
     return f

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.effects_library import CANDIDATES
+from ..core.effects import CANDIDATES
 from .analyse import MismatchAnalyser
 from .locate import PHASE_NAMES, PHASES
 from .replay import CHANNEL_UNITS, CHANNELS
