@@ -201,6 +201,36 @@ def test_a_small_ripple_inside_the_noise_gate_is_still_named():
     assert strict["verdict"] == "none" and strict["effects"] == []
 
 
+def test_the_ripple_start_is_refined_beyond_the_periodogram_grid():
+    """Free motion spans ≈ 0.07 rad of q, so the periodogram's peak is tens of rad⁻¹ wide: the
+    start refines n, A_c, A_s on the residual itself (on the grid alone n was off by 2.4 rad⁻¹
+    and a 5-evaluation screen from it ended worse than the baseline)."""
+    from app.core.effects.cogging_ripple import CoggingRipple
+    from app.mismatch.analyse import ripple_guess
+    from app.mismatch.locate import run_phases
+
+    plant = PlantParams(**{**PLANT.__dict__, "current_noise_a": 0.0, "sensor_noise_counts": 0.0})
+    ripple = CoggingRipple(1.1, -0.4, 231.13)
+    runs = _runs([ripple], plant=plant)
+    base = dict(PLANT_BASE)
+    residuals = [
+        {ch: run.observed()[ch] - pred[ch] for ch in CHANNELS}
+        for run, pred in zip(runs, replay(runs, base, []), strict=True)
+    ]
+    phases = [run_phases(r, 1.0, base["sensor_gain_counts_per_n"]) for r in runs]
+    n, c, s = ripple_guess(runs, residuals, {**base, "identified_friction_scale": 0.0}, phases)
+    assert n == pytest.approx(231.13, abs=0.3)
+    assert c == pytest.approx(1.1, abs=0.05) and s == pytest.approx(-0.4, abs=0.05)
+
+
+def test_a_bent_elastic_law_is_recognised():
+    from app.mismatch.analyse import _bent_elastic_law
+
+    assert not _bent_elastic_law({"stiffness_a_n": 13.5, "stiffness_b_per_m": 198.0})
+    assert _bent_elastic_law({"stiffness_a_n": 195.4, "stiffness_b_per_m": 26.6})  # near-linear
+    assert _bent_elastic_law({"stiffness_a_n": 2.6, "stiffness_b_per_m": 369.5})  # over-stiff
+
+
 def test_prony_relaxation_is_named_and_located_in_the_sensor_hold(prony):
     _, a = prony
     d = a.to_dict()

@@ -43,6 +43,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from ..bundles import RunBundle, read_case
 from ..core.effects import CANDIDATE_IDS, CANDIDATES, LIBRARY, effect_magnitude
@@ -52,6 +53,8 @@ from .fit import (
     EXTENSION_SPECS,
     NEW_IN_EXTENDED_FORM,
     PRESETS,
+    STIFFNESS_A_START_N,
+    STIFFNESS_B_START_PER_M,
     TwinFit,
     data_noise,
     effect_specs,
@@ -76,6 +79,10 @@ from .replay import (
 #: screen: it starts far from the current optimum (a baseline without the latency brakes
 #: slowly and bends the nuisance parameters) and is worse than it for the first few.
 ALT_START_NFEV = 30
+#: Iterations of a contact candidate's start from a fresh elastic law (:func:`_bent_elastic_law`)
+#: in a screen (on development case 26 of seed 1001 it had converged after 15; 30 cost 10 %
+#: more CPU over that seed's 36 cases for no better verdict).
+FRESH_LAW_NFEV = 15
 
 
 class MismatchAnalyser:
@@ -431,10 +438,27 @@ class MismatchAnalyser:
             if null_start and new in EFFECT_NULLS and new not in extended:
                 nulls = {f"{new}.{k}": v for k, v in EFFECT_NULLS[new].items()}
                 starts = [*starts, {**init, **nulls}]
+        long_starts = {1: ALT_START_NFEV} if new == "stop_latency" else {}
+        if new is not None and LIBRARY[new].replay_stage in ("elastic", "contact"):
+            if _bent_elastic_law(current.params_):
+                # a baseline without this contact effect may have bent the elastic law to
+                # mimic it (a Kelvin–Voigt damping case: a = 195 N, b = 27 /m against a true
+                # 13.5 N, 198 /m; from there the damping's fit gained ΔBIC 8,300, from the
+                # law's own start 20,900 with c within 2 %): also start the law afresh
+                long_starts[len(starts)] = FRESH_LAW_NFEV
+                starts = [
+                    *starts,
+                    {
+                        **starts[0],
+                        "stiffness_a_n": STIFFNESS_A_START_N,
+                        "stiffness_b_per_m": STIFFNESS_B_START_PER_M,
+                    },
+                ]
         best = None
         for k, st in enumerate(starts):
-            # the re-braked start moves far from the current optimum: give it time to settle
-            n_k = max(nfev, ALT_START_NFEV) if (new == "stop_latency" and k == 1) else nfev
+            # a start far from the current optimum (re-braked, or a fresh elastic law) needs
+            # time to settle
+            n_k = max(nfev, long_starts.get(k, 0))
             f = self._twin_fit(
                 effects=list(effects), extended=list(extended), max_nfev=n_k, frozen=frozen
             ).fit(self.runs_, self.noise_, init=st)
@@ -651,6 +675,21 @@ MIN_RESOLVED_DELAY_S: Mapping[str, float] = {
 }
 
 
+#: How far the fitted elastic law may sit from its start before the contact candidates are also
+#: screened from a fresh law (factors on a and on b).
+BENT_LAW_FACTORS = (3.0, 2.0)
+
+
+def _bent_elastic_law(params: Mapping) -> bool:
+    """Whether the fitted law F = a·(e^{b·x} − 1) is far from its start (the paper's
+    surrogate): a off by more than 3×, or b by more than 2× (the baseline fit may trade a
+    missing contact effect for a near-linear or an over-stiffening law)."""
+    fa, fb = BENT_LAW_FACTORS
+    ra = float(params["stiffness_a_n"]) / STIFFNESS_A_START_N
+    rb = float(params["stiffness_b_per_m"]) / STIFFNESS_B_START_PER_M
+    return not (1.0 / fa <= ra <= fa and 1.0 / fb <= rb <= fb)
+
+
 def _below_resolution(cid: str, fit: TwinFit) -> bool:
     if cid not in MIN_RESOLVED_DELAY_S:
         return False
@@ -719,6 +758,19 @@ def ripple_guess(runs, residuals, base, phases) -> tuple[float, float, float]:
     r = np.concatenate(rs) * base["torque_constant_nm_per_a"]
     a = np.column_stack([np.cos(n * q), np.sin(n * q)])
     (c, s), *_ = np.linalg.lstsq(a, r, rcond=None)
+    # the free motion spans only ≈ 0.07 rad of q: the periodogram's peak is ≈ 90 rad⁻¹ wide, so
+    # its argmax is off by a few rad⁻¹ (a phase error of ~0.5 rad across the span) and a
+    # 5-evaluation screen from it ended worse than the baseline (ΔBIC −352 on a ripple the
+    # 50-evaluation refit gains 5,220 with). Refine n, c, s on the residual itself.
+    sol = least_squares(
+        lambda x: x[1] * np.cos(x[0] * q) + x[2] * np.sin(x[0] * q) - r,
+        [n, c, s],
+        bounds=([grid[0], -np.inf, -np.inf], [grid[-1], np.inf, np.inf]),
+        x_scale=[1.0, 0.1, 0.1],
+        max_nfev=50,
+    )
+    if sol.cost < 0.5 * float(np.sum((a @ [c, s] - r) ** 2)):
+        n, c, s = (float(v) for v in sol.x)
     return n, float(c), float(s)
 
 

@@ -79,6 +79,9 @@ POSITION_LAG_BOUND_S = 0.002
 #: command's own stamp already shows its acceleration, which the twin's shows one 1 ms step
 #: later) or, negative, after it (a controller's command latency).
 MOTION_LEAD_BOUNDS_S = (-0.005, 0.001)
+#: Starting values of the surrogate's elastic law F = a·(e^{b·x} − 1) (the paper's surrogate).
+STIFFNESS_A_START_N = 10.6
+STIFFNESS_B_START_PER_M = 200.0
 #: Evaluations of a held-out run's own nuisance fit (encoder offset, start angle).
 HELD_OUT_NUISANCE_NFEV = 10
 
@@ -162,8 +165,8 @@ def baseline_specs(
         *friction,
         ParamSpec("torque_constant_nm_per_a", "N·m/A", 3.0, 80.0, kt),
         ParamSpec("contact_angle_rad", "rad", qc - 0.1, qc + 0.1, qc),
-        ParamSpec("stiffness_a_n", "N", 0.2, 200.0, 10.6, log=True),
-        ParamSpec("stiffness_b_per_m", "1/m", 10.0, 800.0, 200.0, log=True),
+        ParamSpec("stiffness_a_n", "N", 0.2, 200.0, STIFFNESS_A_START_N, log=True),
+        ParamSpec("stiffness_b_per_m", "1/m", 10.0, 800.0, STIFFNESS_B_START_PER_M, log=True),
         ParamSpec("sensor_gain_counts_per_n", "counts/N", 0.5 * gain, 2.0 * gain, gain),
         ParamSpec("stop_decel_rad_s2", "rad/s²", 0.1, 30.0, a_stop, log=True),
         ParamSpec("current_offset_a", "A", -1.0, 1.0, 0.0),
