@@ -80,9 +80,18 @@ def test_compensated_robot_slows_under_drift(rep):
     assert slow90 > 0 and slow90 > slow0  # so the PID slows the robot, more with more drift
 
 
-def test_compensated_force_is_flat_across_drift(cond):
-    on = [cond[(d, True)]["force_mean_n"] for d in (0.0, 30.0, 60.0, 90.0)]
-    assert (max(on) - min(on)) <= 0.10 * np.mean(on)
+def test_compensation_shrinks_the_force_rise_across_drift(cond):
+    """With compensation the force rises less over 0–90 mA/s than without. Not "flat within
+    10 %": that held for seed 0's net on the machine it was tuned on (39.8–40.4 N, 5.4 %) and
+    not on an AMD EPYC VM with the same code and seed (37.6–44.2 N, 15.6 %: torch's CPU
+    kernels train a different net; the twin's uncompensated forces are identical). Over seeds
+    0–9 the paper structure's spread is 2.5–34 % (README "Compensator"); the flat-force claim
+    is tested where it holds, on held-out seeds of the drift-observer variant
+    (tests/test_compensator_variant.py)."""
+    drifts = (0.0, 30.0, 60.0, 90.0)
+    on = [cond[(d, True)]["force_mean_n"] for d in drifts]
+    off = [cond[(d, False)]["force_mean_n"] for d in drifts]
+    assert max(on) - min(on) < max(off) - min(off)
 
 
 def test_compensation_lowers_the_force_at_90_ma_s(cond):

@@ -81,7 +81,7 @@ from .replay import (
 ALT_START_NFEV = 30
 #: Iterations of a contact candidate's start from a fresh elastic law (:func:`_bent_elastic_law`)
 #: in a screen (on development case 26 of seed 1001 it had converged after 15; 30 cost 10 %
-#: more CPU over that seed's 36 cases for no better verdict).
+#: more CPU over that seed's 36 cases and found one true pair fewer).
 FRESH_LAW_NFEV = 15
 
 
