@@ -114,9 +114,10 @@ def test_replay_reproduces_the_twin_noise_free(eid):
     base = dict(PLANT_BASE)
     pred = replay(runs, base, [EffectTerm(eid, params)] if eid else [])
     for run, p in zip(runs, pred, strict=True):
-        assert np.max(np.abs(run.current_a - p["current"])) < 1e-9
-        assert np.max(np.abs(run.q_rad - p["position"])) < 1e-9
-        assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 2.0  # integer quantisation
+        # measured: ≤ 6.1e-12 A, ≤ 2.6e-14 rad (the bundle's text round trip), ≤ 0.55 counts
+        assert np.max(np.abs(run.current_a - p["current"])) < 2e-11
+        assert np.max(np.abs(run.q_rad - p["position"])) < 1e-12
+        assert np.max(np.abs(run.sensor_counts - p["sensor"])) < 1.0  # integer counts
     if eid:  # and the effect changes what the baseline alone replays
         alone = replay(runs, base, [])
         assert any(
