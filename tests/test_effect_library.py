@@ -56,7 +56,10 @@ def test_every_library_effect_meets_the_contract(eid):
         e = cls.sample(rng, ctx, alt)
         assert e.effect_id == eid
         assert np.isfinite(e.magnitude())
-        assert isinstance(e, cls) != alt or isinstance(e, tuple(cls.alternatives))
+        if alt:
+            assert isinstance(e, cls.alternatives)
+        else:
+            assert type(e) is cls
     # report text with the example's values
     p = {k: float(np.mean(v)) for k, v in cls.example.items()}
     u = {k: 0.1 * abs(v) for k, v in p.items()}

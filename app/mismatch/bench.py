@@ -117,10 +117,6 @@ def draw_effect(
     return library_effect(effect_id).sample(rng, ctx, alt)
 
 
-def _order(effects: Sequence[Effect]) -> list[Effect]:
-    return stack_order(effects)
-
-
 SIMULATORS = ("twin", "ivp")
 
 
@@ -241,10 +237,12 @@ def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all:
     effects = [
         draw_effect(eid, rng, plant, speeds_rad, alt) for eid, alt in zip(ids, alts, strict=True)
     ]
-    bundles = simulate_case(plant, speeds, drifts, seed=seed, effects=_order(effects), **recording)
+    bundles = simulate_case(
+        plant, speeds, drifts, seed=seed, effects=stack_order(effects), **recording
+    )
 
     def resim(keep: Sequence[int]):
-        kept = _order([effects[j] for j in keep])
+        kept = stack_order([effects[j] for j in keep])
         return simulate_case(plant, speeds, drifts, seed=seed, effects=kept, **recording)
 
     sigma = noise_sigmas(

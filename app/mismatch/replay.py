@@ -32,7 +32,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from ..bundles import RunBundle
-from ..core.effects import CONTACT_ORDER, LIBRARY
+from ..core.effects import CONTACT_ORDER, LIBRARY, REPLAY_STAGES
 from ..core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2
 from ..core.params import PlantParams
 from ..core.physics import friction_torque_nm
@@ -499,7 +499,7 @@ _BY_STAGE = {
         for k in (CONTACT_ORDER if stage in ("elastic", "contact") else LIBRARY)
         if LIBRARY[k].replay_stage == stage
     )
-    for stage in ("stop", "elastic", "contact", "torque", "current", "sensor")
+    for stage in REPLAY_STAGES
 }
 
 

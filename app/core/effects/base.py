@@ -220,7 +220,14 @@ class LibraryEffect(Effect):
       streams' resolution), or None.
 
     The replay hooks are static and vectorised over a run's samples; ``p`` is the fitter's
-    parameter mapping (per-run values already chosen for the run).
+    parameter mapping (per-run values already chosen for the run). The identity ones are
+    defined below; an ``elastic`` effect also defines ``replay_elastic(x_m, a_n, b_per_m,
+    lever_arm_m, p)`` (the contact's elastic force, N, at motor-side indentation x_m). Every
+    library effect defines (:func:`check_library_effect` refuses one that does not):
+    ``describe(cls, p, u)`` (one or two plain-language sentences on the fitted effect, values
+    ± uncertainties), ``sample(cls, rng, ctx, alternative)`` (a concealed effect with random
+    parameters, in one of :attr:`alternatives` when ``alternative``) and ``magnitude(self)``
+    (the number ``info.magnitude`` defines).
     """
 
     library_rank: ClassVar[int]
@@ -240,11 +247,6 @@ class LibraryEffect(Effect):
     def replay_stop_delay(p: Mapping, run_index: int) -> float:
         """Extra delay (s) before braking in run ``run_index``."""
         return 0.0
-
-    @staticmethod
-    def replay_elastic(x_m, a_n: float, b_per_m: float, lever_arm_m: float, p: Mapping):
-        """The contact's elastic force (N) at motor-side indentation ``x_m`` (m)."""
-        raise NotImplementedError
 
     @staticmethod
     def replay_link(qdd_motor_rad_s2, inertia_kg_m2: float, p: Mapping, dt_s: float):
@@ -278,21 +280,6 @@ class LibraryEffect(Effect):
         """The twin effect with fitted parameters (its fitter form, or the extended form where
         ``params`` has the extension's parameters); ``base``: the baseline parameters."""
         return cls(**params)
-
-    @classmethod
-    def describe(cls, p: Mapping[str, float], u: Mapping[str, float]) -> str:
-        """One plain-language sentence or two on the fitted effect (values ± uncertainties)."""
-        raise NotImplementedError
-
-    @classmethod
-    def sample(cls, rng, ctx: SampleContext, alternative: bool) -> Effect:
-        """A concealed effect with random parameters in realistic ranges (``alternative``: in
-        one of :attr:`alternatives`)."""
-        raise NotImplementedError
-
-    def magnitude(self) -> float:
-        """The comparable physical number defined by ``info.magnitude``."""
-        raise NotImplementedError
 
 
 def plus_minus(
