@@ -224,6 +224,28 @@ def test_the_ripple_start_is_refined_beyond_the_periodogram_grid():
     assert c == pytest.approx(1.1, abs=0.05) and s == pytest.approx(-0.4, abs=0.05)
 
 
+def test_a_ripple_whose_hold_torque_the_baseline_absorbed_is_still_found(tmp_path, monkeypatch):
+    """Case 40 of benchmark seed 161803 (a twin case, 1 N·m ripple, n = 181 rad⁻¹): the
+    periodogram start fits the free motion, but in the hold it adds a constant torque that the
+    baseline had absorbed elsewhere; a 5-evaluation screen from it ended ΔBIC −2,664 and the
+    case `unexplained`. The ripple start gets ``RIPPLE_START_NFEV`` evaluations."""
+    from app.mismatch import analyse as an
+    from app.mismatch.bench import SIMULATORS, _generate_one
+
+    lab = _generate_one((40, 161803, str(tmp_path), 0.5, SIMULATORS, True, False, False))
+    assert [e["id"] for e in lab["effects"]] == ["cogging_ripple"] and lab["simulator"] == "twin"
+    runs = an.load_case(tmp_path / "cases" / "case_0040")
+    monkeypatch.setattr(an, "RIPPLE_START_NFEV", 0)  # the plain screen
+    short = an.analyse_runs(runs).to_dict()
+    assert "cogging_ripple" not in [e["id"] for e in short["effects"]]
+    monkeypatch.undo()
+    d = an.analyse_runs(runs).to_dict()
+    assert d["verdict"] == "explained" and [e["id"] for e in d["effects"]] == ["cogging_ripple"]
+    found = d["effects"][0]["parameters"]
+    truth = lab["effects"][0]["parameters"]
+    assert found["wavenumber_per_rad"] == pytest.approx(truth["wavenumber_per_rad"], abs=1.0)
+
+
 def test_a_bent_elastic_law_is_recognised():
     from app.mismatch.analyse import _bent_elastic_law
 

@@ -69,6 +69,13 @@ def test_benchmark_labels_each_effect_with_its_signature(bench):
     assert det["threshold_snr"] == 10.0 and det["effects_total"] == 3
     n_det = sum(all(e["signature_snr"] >= 10.0 for e in lab["effects"]) for lab in labels)
     assert det["n_cases"] == n_det >= 1  # the null case is always detectable
+    # what the fitted baseline leaves of each effect: its own subset, its own count
+    ide = s["identifiable"]
+    assert ide["measure"] == "unabsorbed_snr" and ide["effects_total"] == 3
+    assert all(e["unabsorbed_snr"] >= 0.0 for e in effects)
+    n_id = sum(all(e["unabsorbed_snr"] >= 10.0 for e in lab["effects"]) for lab in labels)
+    assert ide["n_cases"] == n_id >= 1
+    assert sum(ide["effects_below_threshold_by_id"].values()) == ide["effects_below_threshold"]
 
 
 def test_scores_are_recomputed_from_the_stored_results(bench, tmp_path):
@@ -83,7 +90,9 @@ def test_scores_are_recomputed_from_the_stored_results(bench, tmp_path):
     for k in ("single_accuracy", "pair_both_found", "null_false_discovery", "seed", "command"):
         assert again[k] == s[k]
     assert again["effect_cases_within_noise_gate"] >= 0
-    assert json.loads((copy / "scores.json").read_text())["detectable"] == again["detectable"]
+    on_disk = json.loads((copy / "scores.json").read_text())
+    for name in ("detectable", "identifiable"):
+        assert on_disk[name] == again[name]
     (copy / "results" / "case_0001.json").unlink()
     with pytest.raises(FileNotFoundError, match="case_0001"):
         score_dir(copy)

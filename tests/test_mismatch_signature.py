@@ -79,3 +79,28 @@ def test_case_detectable() -> None:
     lab = {"effects": [{"signature_snr": 50.0}, {"signature_snr": 3.0}]}
     assert case_detectable(lab) is False
     assert case_detectable(lab, threshold=2.0) is True
+
+
+def test_what_the_fitted_baseline_absorbs_is_not_counted_as_identifiable() -> None:
+    """A stiffer surrogate is a large signature but a baseline parameter (the elastic law is
+    fitted): the fitted baseline leaves almost none of it. Sensor creep is no baseline term:
+    most of its signature stays after the fit."""
+    from dataclasses import replace
+
+    from app.mismatch.signature import baseline_fit, unabsorbed_snr
+
+    base = _case()
+    stiffer = simulate_case(replace(PLANT, stiffness_a_n=14.0), SPEEDS, DRIFTS, seed=11, effects=[])
+    creep = _case(make_effect("sensor_creep", beta=0.15, tau_s=2.0))
+    assert signature_snr(stiffer, base, SIGMA)["snr"] > 5 * DETECTABLE_SNR
+    fit_base = baseline_fit(base, SIGMA)
+    absorbed = unabsorbed_snr(baseline_fit(stiffer, SIGMA).chi2_, fit_base.chi2_)
+    kept = unabsorbed_snr(baseline_fit(creep, SIGMA).chi2_, fit_base.chi2_)
+    assert absorbed < DETECTABLE_SNR < kept
+    assert kept > 0.3 * signature_snr(creep, base, SIGMA)["snr"]
+    # a warm start from another case's optimum never makes the fit worse than a cold one
+    warm = baseline_fit(base, SIGMA, start=baseline_fit(creep, SIGMA))
+    assert warm.chi2_ <= fit_base.chi2_ * 1.001 or warm.preset != fit_base.preset
+    lab = {"effects": [{"signature_snr": 900.0, "unabsorbed_snr": absorbed}]}
+    assert case_detectable(lab) is True
+    assert case_detectable(lab, key="unabsorbed_snr") is False

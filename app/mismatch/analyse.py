@@ -83,6 +83,8 @@ ALT_START_NFEV = 30
 #: in a screen (on development case 26 of seed 1001 it had converged after 15; 30 cost 10 %
 #: more CPU over that seed's 36 cases and found one true pair fewer).
 FRESH_LAW_NFEV = 15
+#: Iterations of the ripple candidate's periodogram start in a screen (see ``_refit``).
+RIPPLE_START_NFEV = 15
 
 
 class MismatchAnalyser:
@@ -439,6 +441,12 @@ class MismatchAnalyser:
                 nulls = {f"{new}.{k}": v for k, v in EFFECT_NULLS[new].items()}
                 starts = [*starts, {**init, **nulls}]
         long_starts = {1: ALT_START_NFEV} if new == "stop_latency" else {}
+        if new == "cogging_ripple":
+            # the periodogram's ripple fits the free motion, but it also adds a constant torque
+            # in the hold that the baseline had absorbed elsewhere (a case's P1 χ² 1,301 → 246
+            # at the start, the hold's 541 → 4,238): the rest of the model needs evaluations
+            # to give that back (ΔBIC −2,664 after 5, +164 after 10, +2,492 after 50)
+            long_starts[0] = RIPPLE_START_NFEV
         if new is not None and LIBRARY[new].replay_stage in ("elastic", "contact"):
             if _bent_elastic_law(current.params_):
                 # a baseline without this contact effect may have bent the elastic law to

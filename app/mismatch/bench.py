@@ -32,7 +32,15 @@ from ..core.effects import (
 from ..core.geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_kg_m2
 from ..core.params import PlantParams
 from ..core.units import deg_to_rad
-from .signature import DETECTABLE_SNR, case_detectable, noise_sigmas, signature_snr
+from ._blas import single_threaded_blas
+from .signature import (
+    DETECTABLE_SNR,
+    baseline_fit,
+    case_detectable,
+    noise_sigmas,
+    signature_snr,
+    unabsorbed_snr,
+)
 
 KINDS = ("null", "single", "pair")
 
@@ -148,6 +156,8 @@ def generate(
     simulators: Sequence[str] = SIMULATORS,
     vary_all: bool = True,
     signatures: bool = True,
+    identifiability: bool = False,
+    workers: int = 1,
 ) -> list[dict]:
     """Write ``n_cases`` cases under ``out/cases`` and their labels to ``out/labels``.
 
@@ -155,30 +165,46 @@ def generate(
     (``ivp``, :mod:`app.mismatch.ivp_sim`), alternating in blocks (:func:`case_simulator`).
     A draw whose runs stop before touching the surrogate is drawn again (a lab repeats it).
     ``signatures``: label each concealed effect with its signature SNR
-    (:mod:`app.mismatch.signature`; one more simulation of the case per effect).
+    (:mod:`app.mismatch.signature`; one more simulation of the case per effect);
+    ``identifiability``: also its ``unabsorbed_snr`` (baseline fits: ≈ 10–25 s of CPU per
+    case). ``workers`` > 1 generates cases in that many processes; each case depends on
+    ``seed`` and its index alone, so the cases and labels are the same for any ``workers``.
     """
-    labels = []
-    for i in range(n_cases):
-        kind = KINDS[i % 3]
-        sim = case_simulator(i, simulators)
-        for attempt in range(MAX_REDRAWS):
-            rng = np.random.default_rng([seed, i] if attempt == 0 else [seed, i, attempt])
-            if sim == "ivp":
-                bundles, label, resim, sigma = _ivp_case(rng, i, kind, seed * 100_003 + i)
-            else:
-                bundles, label, resim, sigma = _twin_case(
-                    rng, i, kind, seed * 100_003 + i, alt_fraction, vary_all
-                )
-            if all(_touched_before_stop(b) for b in bundles):
-                break
-        if signatures:
-            _label_signatures(label, bundles, resim, sigma)
-        name = f"case_{i:04d}"
-        write_case(bundles, out / "cases" / name, overwrite=True)
-        labels.append({"case": name, "simulator": sim, "redraws": attempt, **label})
+    jobs = [
+        (i, seed, str(out), alt_fraction, tuple(simulators), vary_all, signatures, identifiability)
+        for i in range(n_cases)
+    ]
+    if workers > 1 and n_cases > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            labels = list(pool.map(_generate_one, jobs))
+    else:
+        labels = [_generate_one(j) for j in jobs]
     (out / "labels").mkdir(parents=True, exist_ok=True)
     (out / "labels" / "labels.json").write_text(json.dumps(labels, indent=1, default=float))
     return labels
+
+
+def _generate_one(job: tuple) -> dict:
+    """Case ``i`` of the benchmark of ``seed``: written under ``out/cases``; its label."""
+    i, seed, out, alt_fraction, simulators, vary_all, signatures, identifiability = job
+    kind = KINDS[i % 3]
+    sim = case_simulator(i, simulators)
+    for attempt in range(MAX_REDRAWS):
+        rng = np.random.default_rng([seed, i] if attempt == 0 else [seed, i, attempt])
+        if sim == "ivp":
+            bundles, label, resim, sigma = _ivp_case(rng, i, kind, seed * 100_003 + i)
+        else:
+            bundles, label, resim, sigma = _twin_case(
+                rng, i, kind, seed * 100_003 + i, alt_fraction, vary_all
+            )
+        if all(_touched_before_stop(b) for b in bundles):
+            break
+    if signatures:
+        with single_threaded_blas():
+            _label_signatures(label, bundles, resim, sigma, identifiability=identifiability)
+    name = f"case_{i:04d}"
+    write_case(bundles, Path(out) / "cases" / name, overwrite=True)
+    return {"case": name, "simulator": sim, "redraws": attempt, **label}
 
 
 def _touched_before_stop(bundle) -> bool:
@@ -194,14 +220,25 @@ def _touched_before_stop(bundle) -> bool:
     return bool(np.any(force[before] - base > 5.0))
 
 
-def _label_signatures(label: dict, bundles, resim, sigma: dict) -> None:
+def _label_signatures(
+    label: dict, bundles, resim, sigma: dict, *, identifiability: bool = False
+) -> None:
     """Add ``signature_snr`` and ``signature_snr_by_channel`` to each concealed effect of
-    ``label``: the case with all its effects against the case without this one."""
+    ``label``: the case with all its effects against the case without this one; with
+    ``identifiability`` also ``unabsorbed_snr``, what the *fitted* baseline leaves of it
+    (:func:`~app.mismatch.signature.unabsorbed_snr`: the baseline fitted to the case, every
+    preset, and to the case without the effect from that fit)."""
     n = len(label["effects"])
+    full = baseline_fit(bundles, sigma) if identifiability and n else None
     for j, e in enumerate(label["effects"]):
-        sig = signature_snr(bundles, resim([k for k in range(n) if k != j]), sigma)
+        without = resim([k for k in range(n) if k != j])
+        sig = signature_snr(bundles, without, sigma)
         e["signature_snr"] = sig["snr"]
         e["signature_snr_by_channel"] = sig["by_channel"]
+        if full is not None:
+            e["unabsorbed_snr"] = unabsorbed_snr(
+                full.chi2_, baseline_fit(without, sigma, start=full).chi2_
+            )
 
 
 def _ivp_case(rng, i: int, kind: str, seed: int):
@@ -482,36 +519,48 @@ def _by_simulator(labels: Sequence[dict], results: dict[str, dict]) -> dict[str,
     }
 
 
-def _detectable_scores(labels: Sequence[dict], results: dict[str, dict]) -> dict | None:
-    """The scores over the cases whose every concealed effect is detectable (signature SNR ≥
+def _detectable_scores(
+    labels: Sequence[dict], results: dict[str, dict], key: str = "signature_snr"
+) -> dict | None:
+    """The scores over the cases whose every concealed effect is detectable (``key`` ≥
     :data:`DETECTABLE_SNR`; null cases always are), each simulator's half, and the count of
-    concealed effects below it; None for labels without signatures."""
-    flags = [case_detectable(lab) for lab in labels]
+    concealed effects below it; None for labels without that measure. ``key``:
+    ``signature_snr`` (against the true baseline: ``detectable``) or ``unabsorbed_snr``
+    (what the fitted baseline leaves: ``identifiable``)."""
+    flags = [case_detectable(lab, key=key) for lab in labels]
     if any(f is None for f in flags):
         return None
     subset = [lab for lab, f in zip(labels, flags, strict=True) if f]
     out = score(subset, results) if subset else {"n_cases": 0}
     out["by_simulator"] = _by_simulator(subset, results)
     out["threshold_snr"] = DETECTABLE_SNR
-    out["effects_below_threshold"] = sum(
-        e["signature_snr"] < DETECTABLE_SNR for lab in labels for e in lab["effects"]
-    )
+    out["measure"] = key
+    below = [e for lab in labels for e in lab["effects"] if e[key] < DETECTABLE_SNR]
+    out["effects_below_threshold"] = len(below)
+    out["effects_below_threshold_by_id"] = {
+        eid: sum(e["id"] == eid for e in below) for eid in sorted({e["id"] for e in below})
+    }
     out["effects_total"] = sum(len(lab["effects"]) for lab in labels)
     return out
 
 
+#: The subsets scored beside all cases: name → label field (see :mod:`app.mismatch.signature`).
+SUBSETS: dict[str, str] = {"detectable": "signature_snr", "identifiable": "unabsorbed_snr"}
+
+
 def add_scores(scores: dict, labels: Sequence[dict], results: dict, sindy_results: dict) -> dict:
-    """``by_simulator``, ``detectable`` and (with PySINDy results) ``pysindy`` with its own."""
+    """``by_simulator``, ``detectable``, ``identifiable`` (where the labels carry the
+    measure) and (with PySINDy results) ``pysindy`` with its own."""
     scores["by_simulator"] = _by_simulator(labels, results)
-    det = _detectable_scores(labels, results)
-    if det is not None:
-        scores["detectable"] = det
+    for name, key in SUBSETS.items():
+        if (det := _detectable_scores(labels, results, key)) is not None:
+            scores[name] = det
     if sindy_results:
         scores["pysindy"] = score(labels, sindy_results)
         scores["pysindy"]["by_simulator"] = _by_simulator(labels, sindy_results)
-        det = _detectable_scores(labels, sindy_results)
-        if det is not None:
-            scores["pysindy"]["detectable"] = det
+        for name, key in SUBSETS.items():
+            if (det := _detectable_scores(labels, sindy_results, key)) is not None:
+                scores["pysindy"][name] = det
     return scores
 
 
@@ -556,19 +605,29 @@ def run_benchmark(
     workers: int = 2,
     simulators: Sequence[str] = SIMULATORS,
     sindy: bool = False,
+    identifiability: bool = True,
 ) -> dict:
     """Generate, analyse blind, score; writes ``scores.json`` and ``confusion.png``.
 
     ``scores.json`` holds the scores over all cases, ``by_simulator`` (each simulator's half),
     ``detectable`` (the same over the cases whose concealed effects all have a signature SNR ≥
-    :data:`DETECTABLE_SNR`, :mod:`app.mismatch.signature`) and, with ``sindy``, ``pysindy``:
-    the same scores for PySINDy on the same cases (with its own ``by_simulator`` and
-    ``detectable``).
+    :data:`DETECTABLE_SNR`, :mod:`app.mismatch.signature`), with ``identifiability``
+    ``identifiable`` (every concealed effect leaves an SNR ≥ :data:`DETECTABLE_SNR` after the
+    baseline is fitted to it, :func:`~app.mismatch.signature.unabsorbed_snr`) and, with
+    ``sindy``, ``pysindy``: the same scores for PySINDy on the same cases (with its own
+    ``by_simulator``, ``detectable`` and ``identifiable``). Generation uses ``workers`` too.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    labels = generate(n_cases, seed, out, simulators=simulators)
+    labels = generate(
+        n_cases,
+        seed,
+        out,
+        simulators=simulators,
+        identifiability=identifiability,
+        workers=workers,
+    )
     t_gen = time.perf_counter() - t0
     results, sindy_results = run_blind(
         out, [lab["case"] for lab in labels], workers=workers, sindy=sindy
@@ -583,7 +642,9 @@ def run_benchmark(
             "total_seconds": time.perf_counter() - t0,
             "simulators": list(simulators),
             "command": f"driftguard bench mismatch --cases {n_cases} --seed {seed} --out {out} "
-            f"--simulators {sims}" + ("" if sindy else " --no-sindy"),
+            f"--simulators {sims}"
+            + ("" if sindy else " --no-sindy")
+            + ("" if identifiability else " --no-identifiability"),
         }
     )
     (out / "scores.json").write_text(json.dumps(scores, indent=1))

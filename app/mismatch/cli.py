@@ -86,6 +86,14 @@ def bench_mismatch_command(
     sindy: Annotated[
         bool, typer.Option("--sindy/--no-sindy", help="Also score PySINDy on the same cases.")
     ] = True,
+    identifiability: Annotated[
+        bool,
+        typer.Option(
+            "--identifiability/--no-identifiability",
+            help="Label each concealed effect with what the fitted baseline leaves of it "
+            "(baseline fits at generation) and score the identifiable cases beside all.",
+        ),
+    ] = True,
 ) -> None:
     """Concealed-effect benchmark: generate cases, analyse blind, write DIR/scores.json."""
     from .bench import SIMULATORS, run_benchmark
@@ -97,7 +105,15 @@ def bench_mismatch_command(
             f"{','.join(bad) or 'nothing'}: choose from {', '.join(SIMULATORS)}",
             param_hint="--simulators",
         )
-    s = run_benchmark(cases, seed, out, workers=workers, simulators=sims, sindy=sindy)
+    s = run_benchmark(
+        cases,
+        seed,
+        out,
+        workers=workers,
+        simulators=sims,
+        sindy=sindy,
+        identifiability=identifiability,
+    )
     for k in (
         "single_accuracy",
         "pair_both_found",
@@ -112,12 +128,13 @@ def bench_mismatch_command(
             f"{sim}: single {sub['single_accuracy']}, pairs {sub['pair_both_found']}, "
             f"null FDR {sub['null_false_discovery']}"
         )
-    if (d := s.get("detectable")) and d.get("n_cases"):
-        typer.echo(
-            f"detectable (every effect SNR ≥ {d['threshold_snr']:g}; {d['n_cases']} cases, "
-            f"{d['effects_below_threshold']} of {d['effects_total']} effects below): single "
-            f"{d['single_accuracy']}, pairs {d['pair_both_found']}"
-        )
+    for name, what in (("detectable", "signature"), ("identifiable", "unabsorbed SNR")):
+        if (d := s.get(name)) and d.get("n_cases"):
+            typer.echo(
+                f"{name} (every effect {what} ≥ {d['threshold_snr']:g}; {d['n_cases']} cases, "
+                f"{d['effects_below_threshold']} of {d['effects_total']} effects below): "
+                f"single {d['single_accuracy']}, pairs {d['pair_both_found']}"
+            )
     if "pysindy" in s:
         p = s["pysindy"]
         typer.echo(

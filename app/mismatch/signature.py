@@ -13,6 +13,20 @@ analyser's noise floor (:data:`app.mismatch.fit.NOISE_FLOORS`), so a noiseless c
 not make a microscopic signature infinite. Consequences count: an effect on the current that
 moves the stop command moves the position after it, and that is part of its signature.
 
+A large signature can still be *absorbed*: the baseline's free parameters (the surrogate's
+elastic law, friction, the nuisance parameters) may reproduce it — a series spring in the
+joint or a soft foam layer over the surrogate turns the measured force–position curve into
+another monotone curve that the fitted elastic law follows. What no analyser can do without
+a candidate is what the baseline leaves. :func:`unabsorbed_snr` measures that part: the
+baseline twin is *fitted* (as the analyser's calibration does, every preset, the lower BIC
+kept) to the case with the effect and to the case without it (the same noise draws), and
+
+    SNR_unabsorbed² = max(0, χ²_with − χ²_without)
+
+in the same σ units. It uses only the baseline fit, never the candidate search or the
+selection rules that are being scored. For a pair, "without" keeps the other effect, so the
+other effect's own misfit cancels to first order.
+
 No analyser can name an effect whose signature is far below the noise: with the Bayesian
 information criterion an extra k-parameter term needs χ² gain SNR² ≳ k·ln N (≈ 20–40 here)
 before it pays. ``bench mismatch`` labels each concealed effect with its SNR and scores the
@@ -27,7 +41,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..bundles import RunBundle
-from .fit import NOISE_FLOORS
+from .fit import NOISE_FLOORS, PRESETS, TwinFit
+from .replay import run_data_from_bundle
 
 #: An effect is *detectable* in a case when its signature SNR is at least this: SNR² = 100,
 #: i.e. a log-likelihood gain of 50 — above the BIC penalty of a 2–3 parameter effect
@@ -75,10 +90,43 @@ def signature_snr(
     }
 
 
-def case_detectable(label: Mapping, threshold: float = DETECTABLE_SNR) -> bool | None:
+def baseline_fit(
+    bundles: Sequence[RunBundle],
+    sigma: Mapping[str, float],
+    *,
+    start: TwinFit | None = None,
+    max_nfev: int = 60,
+) -> TwinFit:
+    """The plain least-squares baseline fit to ``bundles`` in ``sigma`` units: every preset,
+    the lower BIC kept (the analyser's calibration, without its noise re-estimation); with
+    ``start``, only its preset, from its parameters and from the data-driven start (the lower
+    χ² kept: a warm start inside another case's optimum must not make the fit look worse)."""
+    runs = [run_data_from_bundle(b) for b in bundles]
+    if start is not None:
+        fits = [
+            TwinFit(loss="linear", preset=start.preset, max_nfev=max_nfev).fit(
+                runs, sigma, init=init
+            )
+            for init in (start.params_, None)
+        ]
+        return min(fits, key=lambda f: f.chi2_)
+    fits = [TwinFit(loss="linear", preset=p, max_nfev=max_nfev).fit(runs, sigma) for p in PRESETS]
+    return min(fits, key=lambda f: f.bic_)
+
+
+def unabsorbed_snr(chi2_with: float, chi2_without: float) -> float:
+    """√max(0, χ²_with − χ²_without): the part of a signature the fitted baseline leaves."""
+    return float(np.sqrt(max(0.0, chi2_with - chi2_without)))
+
+
+def case_detectable(
+    label: Mapping, threshold: float = DETECTABLE_SNR, *, key: str = "signature_snr"
+) -> bool | None:
     """Whether every concealed effect of a labelled case is detectable (None: a label written
-    before signatures were measured; null cases are always True)."""
-    snrs = [e.get("signature_snr") for e in label["effects"]]
+    before signatures were measured; null cases are always True). ``key``: the label field,
+    ``signature_snr`` (against the true baseline) or ``unabsorbed_snr`` (against the fitted
+    one: *identifiable*)."""
+    snrs = [e.get(key) for e in label["effects"]]
     if any(s is None for s in snrs):
         return None
     return all(s >= threshold for s in snrs)
