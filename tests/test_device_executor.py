@@ -21,8 +21,7 @@ from app.devices.stored_config import DeviceConfigError, robot_device, sensor_co
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
 from app.jobs.device_executor import DeviceExecutor, open_device_cell
-from app.jobs.executors import default_executors
-from app.jobs.system import JobSystem, make_job_system
+from app.jobs.system import JobSystem, default_executors, make_job_system
 from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database

@@ -246,6 +246,28 @@ def test_a_ripple_whose_hold_torque_the_baseline_absorbed_is_still_found(tmp_pat
     assert found["wavenumber_per_rad"] == pytest.approx(truth["wavenumber_per_rad"], abs=1.0)
 
 
+def test_a_two_mass_joint_beside_a_creep_like_signature_is_named(tmp_path, monkeypatch):
+    """Case 163 of benchmark seed 161803 (the independent simulator's two-mass joint, gear
+    stiffness 46,000 N·m/rad): the link's lag looks like sensor creep to a short screen
+    (two-mass ΔBIC −3,319 after 5 evaluations, creep +609), and `sensor_creep` was named.
+    Each two-mass start gets ``TWO_MASS_START_NFEV`` evaluations."""
+    from app.mismatch import analyse as an
+    from app.mismatch.bench import SIMULATORS, _generate_one
+
+    lab = _generate_one((163, 161803, str(tmp_path), 0.5, SIMULATORS, True, False, False))
+    assert [e["id"] for e in lab["effects"]] == ["joint_compliance"] and lab["simulator"] == "ivp"
+    runs = an.load_case(tmp_path / "cases" / "case_0163")
+    monkeypatch.setattr(an, "TWO_MASS_START_NFEV", 0)  # the plain screen
+    short = an.analyse_runs(runs).to_dict()
+    assert [e["id"] for e in short["effects"]][:1] == ["sensor_creep"]
+    monkeypatch.undo()
+    d = an.analyse_runs(runs).to_dict()
+    assert [e["id"] for e in d["effects"]] == ["joint_compliance"]
+    k_true = lab["effects"][0]["parameters"]["stiffness_nm_per_rad"]
+    c = d["effects"][0]["parameters"]["compliance_rad_per_nm"]
+    assert 1.0 / c == pytest.approx(k_true, rel=0.15)
+
+
 def test_a_bent_elastic_law_is_recognised():
     from app.mismatch.analyse import _bent_elastic_law
 

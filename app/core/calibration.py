@@ -15,6 +15,9 @@ import numpy as np
 #: Name of the twin's default device calibration (:func:`app.core.params.twin_device_calibration`).
 TWIN_DEFAULT_NAME = "twin-default"
 
+#: Nominal forces of the paper's indentation test (N).
+INDENTATION_TEST_FORCES_N = (20.0, 30.0, 40.0, 50.0, 60.0)
+
 
 @dataclass(frozen=True)
 class LinearFit:
@@ -104,8 +107,6 @@ class DeviceCalibration:
         indentation test has fixed forces — that test's range; ``None`` if unknown."""
         rng = self.force_range_n or self.extra.get("force_range_n")
         if rng is None and self.name == TWIN_DEFAULT_NAME:
-            from .params import INDENTATION_TEST_FORCES_N  # params imports this module
-
             rng = (min(INDENTATION_TEST_FORCES_N), max(INDENTATION_TEST_FORCES_N))
         if rng is None:
             return None

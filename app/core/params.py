@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .calibration import DeviceCalibration, LinearFit
+from .calibration import INDENTATION_TEST_FORCES_N, DeviceCalibration, LinearFit
 from .geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_kg_m2
 from .physics import (
     UR10_J1_INERTIA_A_S2_PER_RAD,
@@ -95,10 +95,6 @@ class PlantParams:
         return PlantParams(
             **{f.name: float(np.asarray(getattr(self, f.name))[i]) for f in fields(self)}
         )
-
-
-#: Nominal forces of the paper's indentation test (N).
-INDENTATION_TEST_FORCES_N = (20.0, 30.0, 40.0, 50.0, 60.0)
 
 
 def twin_device_calibration(plant: PlantParams | None = None) -> DeviceCalibration:

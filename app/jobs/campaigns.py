@@ -67,6 +67,8 @@ PRESET_UPLOAD = "upload"
 PRESETS = (PRESET_PAPER, PRESET_CUSTOM)
 
 ACTIVE_RUN_STATUSES = ("queued", "running")
+#: The campaign-config key of the allowable-drift headline (:mod:`app.jobs.headline`).
+HEADLINE_KEY = "headline"
 FINAL_CAMPAIGN_STATUSES = ("done", "failed", "cancelled")
 
 PAPER_STAGES: tuple[dict[str, str], ...] = (
@@ -501,9 +503,9 @@ def advance_campaign(system: JobSystem, campaign_id: int) -> None:
             refresh_uncertainty(s, campaign_id)
             done = repo.set_campaign_status_if(s, campaign_id, [stage["status"]], "done")
             if done is not None and system.headline_mc_runs > 0:
-                from app.jobs.headline import mark_queued
-
-                mark_queued(s, campaign_id)
+                repo.update_campaign(
+                    s, campaign_id, config_updates={HEADLINE_KEY: {"status": "queued"}}
+                )
                 system.enqueue_allowable_drift(campaign_id)
             return
         moved = repo.set_campaign_status_if(

@@ -125,13 +125,4 @@ class SimulatedExecutor:
         return [r for r in out if r is not None]
 
 
-def default_executors() -> dict[str, Executor]:
-    """A fresh registry: the simulated backend (``"sim"``) and the real-time cell executor for
-    ``"ur"`` and ``"fake-ur"`` robots (:class:`app.jobs.device_executor.DeviceExecutor`)."""
-    from app.jobs.device_executor import DeviceExecutor
-
-    cell = DeviceExecutor()
-    return {"sim": SimulatedExecutor(), "ur": cell, "fake-ur": cell}
-
-
 ExecutorRegistry = Mapping[str, Executor]

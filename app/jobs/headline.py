@@ -25,7 +25,7 @@ from app.storage.records import Campaign, Run
 if TYPE_CHECKING:
     from app.jobs.system import JobSystem
 
-KEY = "headline"
+KEY = campaign_jobs.HEADLINE_KEY
 #: Monte-Carlo runs per evaluated drift rate (see the analysis module).
 MC_RUNS = 2000
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import traceback
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from huey.exceptions import TaskLockedException
 
@@ -29,11 +30,13 @@ from app.core.control import PIDGains
 from app.jobs import campaigns as campaign_jobs
 from app.jobs.executors import BatchRequest, ExecutedRun, Executor, RunInterrupted
 from app.jobs.recordings import recording_channels, run_calibration
-from app.jobs.system import JobSystem
 from app.jobs.training import load_predictor
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError, NotFoundError
 from app.storage.records import Campaign, Run
+
+if TYPE_CHECKING:
+    from app.jobs.system import JobSystem
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,15 @@ from typing import Any
 from huey import Huey
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.jobs.executors import ExecutorRegistry, default_executors
+from app.jobs.device_executor import DeviceExecutor
+from app.jobs.executors import Executor, ExecutorRegistry, SimulatedExecutor
+
+
+def default_executors() -> dict[str, Executor]:
+    """A fresh registry: the simulated backend (``"sim"``) and the real-time cell executor for
+    ``"ur"`` and ``"fake-ur"`` robots (:class:`app.jobs.device_executor.DeviceExecutor`)."""
+    cell = DeviceExecutor()
+    return {"sim": SimulatedExecutor(), "ur": cell, "fake-ur": cell}
 
 
 @dataclass

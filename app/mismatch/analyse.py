@@ -85,6 +85,8 @@ ALT_START_NFEV = 30
 FRESH_LAW_NFEV = 15
 #: Iterations of the ripple candidate's periodogram start in a screen (see ``_refit``).
 RIPPLE_START_NFEV = 15
+#: Iterations of each two-mass ``joint_compliance`` start in a screen (see ``_refit``).
+TWO_MASS_START_NFEV = 15
 
 
 class MismatchAnalyser:
@@ -397,6 +399,7 @@ class MismatchAnalyser:
         (:data:`~app.mismatch.fit.EFFECT_NULLS`) is also started there; the lower cost wins."""
         init = dict(current.params_)
         starts = [init]
+        long_starts: dict[int, int] = {}
         if new is not None:
             init.update(self._candidate_init(new, current))
             key = None
@@ -411,6 +414,10 @@ class MismatchAnalyser:
                 # stiffnesses of 1e5 and 2.5e4 N·m/rad (ω ≈ 60–160 rad/s at ρ = 0.5)
                 key = "joint_compliance.compliance_rad_per_nm"
                 starts = [{**init, key: max(float(init.get(key, 0.0)), c)} for c in (1e-5, 4e-5)]
+                # the link ringing moves the contact: the rest of the model needs evaluations
+                # to follow (an independent-simulator two-mass case screened at ΔBIC −3,319
+                # after 5 beside a creep, +2,575 once refitted)
+                long_starts.update({0: TWO_MASS_START_NFEV, 1: TWO_MASS_START_NFEV})
             if (
                 new == "contact_damping"
                 and new in extended
@@ -440,7 +447,8 @@ class MismatchAnalyser:
             if null_start and new in EFFECT_NULLS and new not in extended:
                 nulls = {f"{new}.{k}": v for k, v in EFFECT_NULLS[new].items()}
                 starts = [*starts, {**init, **nulls}]
-        long_starts = {1: ALT_START_NFEV} if new == "stop_latency" else {}
+        if new == "stop_latency":
+            long_starts[1] = ALT_START_NFEV
         if new == "cogging_ripple":
             # the periodogram's ripple fits the free motion, but it also adds a constant torque
             # in the hold that the baseline had absorbed elsewhere (a case's P1 χ² 1,301 → 246
