@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .analysis.metrics import MetricSettings, RunMetrics, run_metrics
+from .core.conditions import HOLD_S
 from .core.control import DriftObserver, PIDGains, VelocityPredictor
 from .core.params import PlantParams
 from .core.recording import RunRecording
@@ -22,8 +23,6 @@ CALIBRATION_SPEEDS_DEG_S = (1.0, 3.0, 5.0, 7.0)
 EVALUATION_SPEED_DEG_S = 4.0
 EVALUATION_DRIFTS_MA_S = (0.0, 30.0, 60.0, 90.0)
 REPETITIONS = 3
-#: Hold after the expected stop before the run ends (s): the steady state is read at its end.
-HOLD_S = 7.0
 
 
 @dataclass(frozen=True)

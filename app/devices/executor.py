@@ -38,6 +38,7 @@ import numpy as np
 from app.bundles import RunBundle, bundle_from_arrays
 from app.campaigns import RunSpec
 from app.core.calibration import DeviceCalibration
+from app.core.conditions import RunConditions
 from app.core.control import BatchedController, PIDGains, VelocityPredictor
 from app.core.params import PlantParams, twin_device_calibration
 from app.core.recording import RunRecording
@@ -242,7 +243,7 @@ class ExecutorResult:
             median_window=self.spec.median_window,
             cycle_s=self.cycle_s,
             pose_deg=[float(x) for x in rad_to_deg(self.q_rad[0])],
-            rate_hz=float(rec.conditions.get("sensor_rate_hz", 250.0)),
+            rate_hz=RunConditions.from_json(rec.conditions).sensor_rate_hz,
             force_fit=cal.force_fit.as_list(),
             deformation_fit=cal.deformation_fit.as_list(),
             stop_time_s=None if ctrl_stop is None else t0 + ctrl_stop,

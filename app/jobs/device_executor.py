@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.campaigns import RunSpec
+from app.core.conditions import RunConditions
 from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
@@ -112,15 +113,15 @@ def _stop_poller(
 
 def run_spec(run: Run) -> RunSpec:
     """The domain run of a stored one."""
-    c = run.conditions
+    c = RunConditions.from_json(run.conditions)
     return RunSpec(
         speed_deg_s=run.speed_deg_s,
         drift_ma_s=run.drift_ma_s,
         compensation=run.compensation,
         repetition=run.repetition,
-        stop_signal=str(c.get("stop_signal", "measured")),
-        stop_current_a=float(c.get("stop_current_a", 1.75)),
-        median_window=int(c.get("median_window", 40)),
+        stop_signal=c.stop_signal,
+        stop_current_a=c.stop_current_a,
+        median_window=c.median_window,
     )
 
 
@@ -141,7 +142,7 @@ class DeviceExecutor:
 
     def _one(self, request: BatchRequest, robot_dev: RobotDevice, run: Run) -> ExecutedRun:
         settings = ExecutorSettings(
-            hold_s=float(run.conditions.get("hold_s", 7.0)),
+            hold_s=RunConditions.from_json(run.conditions).hold_s,
             calibration=request.calibration,
             **robot_dev.executor,
         )

@@ -16,6 +16,7 @@ import numpy as np
 
 from app.campaigns import run_duration_s
 from app.core.calibration import DeviceCalibration
+from app.core.conditions import RunConditions
 from app.core.control import PIDGains, VelocityPredictor
 from app.core.params import PlantParams
 from app.core.recording import RunRecording
@@ -87,13 +88,12 @@ class SimulatedExecutor:
         out: list[RunRecording | None] = [None] * len(runs)
         groups: dict[tuple[float, str, int, int], list[int]] = {}
         for i, run in enumerate(runs):
-            c = run.conditions
-            hold = float(c.get("hold_s", 7.0))
+            c = RunConditions.from_json(run.conditions)
             key = (
-                run_duration_s(run.speed_deg_s, self.plant, hold),
-                str(c.get("stop_signal", "measured")),
-                int(c.get("median_window", 40)),
-                int(c.get("seed", 0)),
+                run_duration_s(run.speed_deg_s, self.plant, c.hold_s),
+                c.stop_signal,
+                c.median_window,
+                0 if c.seed is None else c.seed,
             )
             groups.setdefault(key, []).append(i)
         for (duration, signal, window, seed), idx in groups.items():
@@ -107,7 +107,7 @@ class SimulatedExecutor:
                 stop_signal=signal,
                 median_window=window,
                 stop_threshold_a=np.array(
-                    [float(runs[i].conditions.get("stop_current_a", 1.75)) for i in idx]
+                    [RunConditions.from_json(runs[i].conditions).stop_current_a for i in idx]
                 ),
                 duration_s=duration,
             )

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from app.analysis.drift_probability import Compensator, ObservedRun, headline_drift
 from app.analysis.iso15066 import DEFAULT_REGION, get_region
 from app.analysis.validity import verdict_view
+from app.core.conditions import RunConditions
 from app.core.control import PIDGains
 from app.core.params import PlantParams
 from app.jobs import campaigns as campaign_jobs
@@ -41,7 +42,7 @@ def observed(runs: list[Run], compensation: bool) -> list[ObservedRun]:
         v = verdict_view(r.verdict, r.metrics) or {}
         if v.get("label") == "invalid" or r.metrics.get("steady_state_force_n") is None:
             continue
-        c = r.conditions
+        c = RunConditions.from_json(r.conditions)
         out.append(
             ObservedRun(
                 speed_deg_s=r.speed_deg_s,
@@ -49,9 +50,9 @@ def observed(runs: list[Run], compensation: bool) -> list[ObservedRun]:
                 force_n=float(r.metrics["steady_state_force_n"]),
                 stop_time_s=r.stop_time_s,
                 run_duration_s=r.metrics.get("run_duration_s"),
-                stop_threshold_a=float(c.get("stop_current_a", 1.75)),
-                stop_signal=str(c.get("stop_signal", "measured")),
-                median_window=int(c.get("median_window", 40)),
+                stop_threshold_a=c.stop_current_a,
+                stop_signal=c.stop_signal,
+                median_window=c.median_window,
                 failed=v.get("label") == "fail",
                 run_id=r.id,
             )

@@ -37,6 +37,7 @@ from sqlalchemy.orm import Session
 from app.bundles import RunBundle, bundle_from_arrays, meta_from_dict, meta_to_dict
 from app.bundles.validate import CURRENT_COLUMNS, N_JOINTS, Q_COLUMNS, QD_COLUMNS, TIMESTAMP
 from app.core.calibration import DeviceCalibration, LinearFit
+from app.core.conditions import RunConditions
 from app.core.filters import causal_median
 from app.core.geometry import PAPER_POSE_DEG
 from app.core.recording import RunRecording
@@ -165,7 +166,7 @@ def load_recording(session: Session, run: Run) -> RunRecording:
     t = t_abs - t0
     _, qd = _load(session, run.id, ROBOT_QD)
     _, current = _load(session, run.id, ROBOT_CURRENT)
-    window = int(run.conditions.get("median_window", 40))
+    window = RunConditions.from_json(run.conditions).median_window
     if CTRL_MEAS in names:
         meas = _load(session, run.id, CTRL_MEAS)[1]
     else:
@@ -230,6 +231,7 @@ def run_to_bundle(session: Session, run: Run, *, body_region: str = "") -> RunBu
         "v_cmd_deg_s": _load(session, run.id, CTRL_VCMD)[1],
     }
     stop = run.stop_time_s
+    conds = RunConditions.from_json(run.conditions)
     return bundle_from_arrays(
         t_s=t,
         q=q_all,
@@ -240,12 +242,12 @@ def run_to_bundle(session: Session, run: Run, *, body_region: str = "") -> RunBu
         speed_deg_s=run.speed_deg_s,
         drift_ma_s=run.drift_ma_s,
         compensation=run.compensation,
-        stop_current_a=float(run.conditions.get("stop_current_a", 1.75)),
-        stop_signal=str(run.conditions.get("stop_signal", "measured")),
-        median_window=int(run.conditions.get("median_window", 40)),
-        cycle_s=float(run.conditions.get("cycle_s", 0.01)),
+        stop_current_a=conds.stop_current_a,
+        stop_signal=conds.stop_signal,
+        median_window=conds.median_window,
+        cycle_s=conds.cycle_s,
         pose_deg=pose_deg,
-        rate_hz=float(run.conditions.get("sensor_rate_hz", 250.0)),
+        rate_hz=conds.sensor_rate_hz,
         force_fit=[cal.force_fit.slope, cal.force_fit.intercept],
         deformation_fit=[cal.deformation_fit.slope, cal.deformation_fit.intercept],
         stop_time_s=None if stop is None or not math.isfinite(stop) else stop,

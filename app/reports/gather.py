@@ -34,6 +34,7 @@ from app.analysis.metrics import MetricSettings
 from app.analysis.validity import verdict_view
 from app.analysis.verdict import DEFAULT_TRANSIENT_WINDOW_S
 from app.core.calibration import DeviceCalibration, LinearFit
+from app.core.conditions import RunConditions
 from app.core.params import twin_device_calibration
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
@@ -329,6 +330,7 @@ def trace_of(session: Session, run: Run) -> Trace | None:
         return None
     m = run.metrics or {}
     contact = m.get("contact_time_s")
+    conds = RunConditions.from_json(run.conditions)
     return Trace(
         run_id=run.id,
         drift_ma_s=run.drift_ma_s,
@@ -346,8 +348,8 @@ def trace_of(session: Session, run: Run) -> Trace | None:
         deformation_mm=np.asarray(rec.deformation_mm, float),
         stop_time_s=run.stop_time_s,
         contact_time_s=None if contact is None else float(contact),
-        stop_current_a=float(run.conditions.get("stop_current_a", 1.75)),
-        stop_signal=str(run.conditions.get("stop_signal", "measured")),
+        stop_current_a=conds.stop_current_a,
+        stop_signal=conds.stop_signal,
     )
 
 

@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 
 from app.analysis.validity import verdict_view
+from app.core.conditions import RunConditions
 from app.jobs import campaigns as cj
 from app.jobs import recordings
 from app.jobs.campaigns import CampaignStateError
@@ -53,12 +54,13 @@ def run_detail(request: Request, run_id: int, session: SessionDep, user: Current
     siblings = [r.id for r in cj.latest_attempts(cj.all_runs(session, run.campaign_id))]
     pos = siblings.index(run_id) if run_id in siblings else None
     reg = region(campaign.body_region)
+    conds = RunConditions.from_json(run.conditions)
     chart = {
         "run_id": run_id,
         "t_origin_s": t_origin,
         "stop_time_s": run.stop_time_s,
-        "stop_current_a": float(run.conditions.get("stop_current_a", 1.75)),
-        "stop_signal": run.conditions.get("stop_signal", "measured"),
+        "stop_current_a": conds.stop_current_a,
+        "stop_signal": conds.stop_signal,
         "force_limit_n": reg.force_quasi_static_n,
         "force_limit_label": f"quasi-static limit {reg.force_quasi_static_n:.0f} N",
         "contact_time_s": (run.metrics or {}).get("contact_time_s"),
