@@ -119,6 +119,33 @@ def test_a_training_stage_whose_task_was_lost_is_queued_again(factory) -> None:
     assert len(system.huey.pending()) == 1
 
 
+def test_campaign_analyses_left_running_by_a_dead_worker_are_queued_again(factory) -> None:
+    """The headline D* and the breach search store their status on the campaign: one left
+    ``running`` (its worker died) or ``queued`` (its task lost) is queued again, once; a done
+    one is left alone. Run again, they finish."""
+    huey = MemoryHuey(immediate=False)
+    system = make_job_system(huey, factory, headline_mc_runs=50)
+    with factory() as s:
+        a = cj.create_campaign(s, REQ).id
+        b = cj.create_campaign(s, REQ).id
+        repo.update_campaign(
+            s, a, config_updates={"headline": {"status": "running"}, "breach": {"status": "queued"}}
+        )
+        repo.update_campaign(s, b, config_updates={"breach": {"status": "done", "result": {}}})
+    recovery = recover_orphaned_runs(system)
+    assert sorted(recovery.requeued_analyses) == [(a, "breach"), (a, "headline")]
+    names = sorted(t.name for t in huey.pending() if "execute_runs" not in t.name)
+    assert names == ["driftguard.allowable_drift", "driftguard.breach_search"]
+    assert recover_orphaned_runs(system).requeued_analyses == ()  # carried now
+    from app.jobs import breach
+
+    breach.compute_and_store(system, a)
+    with factory() as s:
+        state = breach.stored(repo.get_campaign(s, a))
+    assert state["status"] == "done" and state["result"]["limit_n"] == pytest.approx(160.0)
+    assert state["result"]["breach_drift_ma_s"] > 0
+
+
 def test_the_web_app_recovers_at_start_when_asked(tmp_path: Path) -> None:
     settings = get_settings(data_dir=tmp_path / "data")
     upgrade_database(settings.database_url)

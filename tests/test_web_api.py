@@ -132,6 +132,7 @@ PAGE_ROUTES = (
     ("GET", "/campaigns/{campaign_id}/summary"),
     ("GET", "/campaigns/{campaign_id}/allowable-drift"),
     ("GET", "/campaigns/{campaign_id}/allowable-drift/breach"),
+    ("POST", "/campaigns/{campaign_id}/allowable-drift/breach"),
     ("GET", "/campaigns/{campaign_id}/mismatch"),
     ("GET", "/devices/{device_id}"),
     ("GET", "/models/{model_id}"),

@@ -123,8 +123,17 @@ def test_every_page_renders_with_headings_and_units(client: TestClient) -> None:
     assert "A/N" in page and "mA/s" in page and "prediction bound" in page
     assert "Paper (published fit)" in page and "3.34 A" in page
     assert f'hx-get="/campaigns/{cid}/allowable-drift/breach"' in page
+    # the breach search is a background job, never work inside the GET
     frag = _html(client.get(f"/campaigns/{cid}/allowable-drift/breach"))
+    assert "<html" not in frag and 'id="breach-run"' in frag and "Breaching" not in frag
+    frag = _html(
+        client.post(f"/campaigns/{cid}/allowable-drift/breach", headers={"HX-Request": "true"})
+    )  # the immediate queue of the tests runs it at once
     assert "<html" not in frag and "Breaching drift rate" in frag and "mA/s" in frag
+    again = _html(client.get(f"/campaigns/{cid}/allowable-drift/breach"))
+    assert "Breaching drift rate" in again  # stored on the campaign
+    r = client.post(f"/campaigns/{cid}/allowable-drift/breach", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"].endswith("/allowable-drift")
 
     page = _html(client.get(f"/runs/{rid}"))
     assert _h1(page).startswith(f"Run {rid}")

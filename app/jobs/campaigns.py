@@ -50,6 +50,8 @@ from app.campaigns import (
     HOLD_S,
     REPETITIONS,
 )
+from app.core.conditions import RunConditions
+from app.core.control import StopRule
 from app.core.params import twin_device_calibration
 from app.devices.stored_config import ROBOT_BACKENDS, DeviceConfigError, check_cell, robot_device
 from app.jobs.recordings import calibration_to_conditions
@@ -66,9 +68,13 @@ PRESET_CUSTOM = "custom"
 PRESET_UPLOAD = "upload"
 PRESETS = (PRESET_PAPER, PRESET_CUSTOM)
 
+#: The paper's stop rule (1.75 A on the measured current, median window 40): the defaults.
+_DEFAULT_STOP = StopRule()
 ACTIVE_RUN_STATUSES = ("queued", "running")
 #: The campaign-config key of the allowable-drift headline (:mod:`app.jobs.headline`).
 HEADLINE_KEY = "headline"
+#: The campaign-config key of the twin breach search (:mod:`app.jobs.breach`).
+BREACH_KEY = "breach"
 FINAL_CAMPAIGN_STATUSES = ("done", "failed", "cancelled")
 
 PAPER_STAGES: tuple[dict[str, str], ...] = (
@@ -139,9 +145,9 @@ class CampaignRequest:
     compensation: tuple[bool, ...] = (False,)
     calibration_speeds_deg_s: tuple[float, ...] = CALIBRATION_SPEEDS_DEG_S
     evaluation_speed_deg_s: float = EVALUATION_SPEED_DEG_S
-    stop_current_a: float = 1.75
-    stop_signal: str = "measured"
-    median_window: int = 40
+    stop_current_a: float = _DEFAULT_STOP.threshold_a
+    stop_signal: str = _DEFAULT_STOP.signal
+    median_window: int = _DEFAULT_STOP.median_window
     gains: dict[str, float] | None = None
     training: TrainingOptions = field(default_factory=TrainingOptions)
     gain_grid_kp: tuple[float, ...] = GAIN_GRID_KP
@@ -232,16 +238,12 @@ def plan_runs(
     req: CampaignRequest, *, calibration: dict[str, Any], physical: bool
 ) -> list[RunSpec]:
     """The campaign's runs, in order, with their conditions (see the module docstring)."""
-    base = {
-        "hold_s": float(req.hold_s),
-        "stop_current_a": float(req.stop_current_a),
-        "stop_signal": req.stop_signal,
-        "median_window": int(req.median_window),
-        "cycle_s": 0.01,
-        "sensor_rate_hz": 250.0,
-        "calibration": calibration,
-        "backend": "physical" if physical else "sim",
-    }
+    base = RunConditions(
+        stop=StopRule(float(req.stop_current_a), req.stop_signal, int(req.median_window)),
+        hold_s=float(req.hold_s),
+        calibration=calibration,
+        backend="physical" if physical else "sim",
+    ).to_json()
     cells: list[tuple[str, int, float, float, bool, int]] = []  # phase, seed, v, d, comp, rep
     if req.preset == PRESET_PAPER:
         cells += [
@@ -504,9 +506,15 @@ def advance_campaign(system: JobSystem, campaign_id: int) -> None:
             done = repo.set_campaign_status_if(s, campaign_id, [stage["status"]], "done")
             if done is not None and system.headline_mc_runs > 0:
                 repo.update_campaign(
-                    s, campaign_id, config_updates={HEADLINE_KEY: {"status": "queued"}}
+                    s,
+                    campaign_id,
+                    config_updates={
+                        HEADLINE_KEY: {"status": "queued"},
+                        BREACH_KEY: {"status": "queued"},
+                    },
                 )
                 system.enqueue_allowable_drift(campaign_id)
+                system.enqueue_breach_search(campaign_id)
             return
         moved = repo.set_campaign_status_if(
             s, campaign_id, [stage["status"]], stages[i + 1]["status"]

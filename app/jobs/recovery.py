@@ -12,7 +12,9 @@ A worker killed after it took a task off the queue but before it marked the run 
 (or mid-training) loses that task: its runs stay ``queued`` and its campaign in its stage for
 ever. :func:`recover_orphaned_runs` therefore also re-enqueues every ``queued`` run of a
 campaign's active stage that no queued or scheduled task carries (it never started, so this is
-not a retry), re-enqueues a training stage whose task is gone, and advances every active
+not a retry), re-enqueues a training stage whose task is gone and every campaign analysis (the
+headline D*, the twin breach search) left ``queued`` or ``running`` without a task (they
+compute from stored data only, so running one again is safe), and advances every active
 campaign (one whose stage has nothing left to do moves on or fails, instead of staying
 ``running``). Only call it where no other worker can be executing runs of the same
 database: ``driftguard serve`` (its embedded worker is the only one) does by default;
@@ -25,6 +27,7 @@ import logging
 from dataclasses import dataclass
 
 from app.jobs import campaigns as campaign_jobs
+from app.jobs.headline import MC_RUNS
 from app.jobs.system import JobSystem
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
@@ -47,6 +50,9 @@ class Recovery:
     requeued_run_ids: tuple[int, ...] = ()
     #: campaigns in their training stage without a training task, whose training was queued
     retrained_campaign_ids: tuple[int, ...] = ()
+    #: (campaign id, config key) of background analyses (headline D*, breach search) left
+    #: ``queued`` or ``running`` with no task to carry them, queued again
+    requeued_analyses: tuple[tuple[int, str], ...] = ()
 
 
 LOST_TASK_MESSAGE = (
@@ -55,16 +61,57 @@ LOST_TASK_MESSAGE = (
 )
 
 
+#: Campaign analyses stored as ``config[key]["status"]``: key → the task that computes it.
+ANALYSIS_TASKS = {
+    campaign_jobs.HEADLINE_KEY: "driftguard.allowable_drift",
+    campaign_jobs.BREACH_KEY: "driftguard.breach_search",
+}
+
+
 def pending_work(system: JobSystem) -> tuple[set[int], set[int]]:
     """(run ids, training campaign ids) that the queue's queued or scheduled tasks carry."""
+    runs, trainings, _ = _pending(system)
+    return runs, trainings
+
+
+def _pending(system: JobSystem) -> tuple[set[int], set[int], set[tuple[int, str]]]:
     runs: set[int] = set()
     trainings: set[int] = set()
+    analyses: set[tuple[int, str]] = set()
+    by_task = {task: key for key, task in ANALYSIS_TASKS.items()}
     for task in [*system.huey.pending(), *system.huey.scheduled()]:
         if task.name == "driftguard.execute_runs" and task.args:
             runs.update(int(i) for i in task.args[0])
         elif task.name == "driftguard.train_model" and task.args:
             trainings.add(int(task.args[0]))
-    return runs, trainings
+        elif task.name in by_task and task.args:
+            analyses.add((int(task.args[0]), by_task[task.name]))
+    return runs, trainings, analyses
+
+
+def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
+    """Queue again each campaign analysis left ``queued``/``running`` that no task carries
+    (its worker died): it computes from stored data only, so running it again is safe."""
+    _, _, carried = _pending(system)
+    lost: list[tuple[int, str]] = []
+    with system.session_factory() as s:
+        offset = 0
+        while True:
+            page = repo.list_campaigns(s, limit=500, offset=offset)
+            for c in page.items:
+                for key in ANALYSIS_TASKS:
+                    state = (c.config or {}).get(key) or {}
+                    if state.get("status") in ("queued", "running") and (c.id, key) not in carried:
+                        lost.append((c.id, key))
+            offset += len(page.items)
+            if not page.items or offset >= page.total:
+                break
+    for cid, key in lost:
+        if key == campaign_jobs.HEADLINE_KEY:
+            system.enqueue_allowable_drift(cid, n_runs=system.headline_mc_runs or MC_RUNS)
+        else:
+            system.enqueue_breach_search(cid)
+    return lost
 
 
 def _active_campaigns(s) -> list:
@@ -135,11 +182,18 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
         cells.update(f"robot-{d.id}" for d in robots)
     released = system.huey.flush_locks(*(f"cell:{c}" for c in sorted(cells)))
     requeued, retrained, active = _requeue_lost_work(system)
+    analyses = _requeue_lost_analyses(system)
     for cid in sorted(campaigns | set(active)):
         campaign_jobs.advance_campaign(system, cid)
-    if interrupted or released or requeued or retrained:
+    if interrupted or released or requeued or retrained or analyses:
         log.warning("recovered %d orphaned run(s) %s; released lock(s) %s; queued again "
-                    "%d run(s) %s and training of campaign(s) %s whose task was lost",
-                    len(interrupted), interrupted, sorted(released), len(requeued), requeued,
-                    retrained)  # fmt: skip
-    return Recovery(tuple(interrupted), tuple(sorted(released)), tuple(requeued), tuple(retrained))
+                    "%d run(s) %s, training of campaign(s) %s and analyses %s whose task was "
+                    "lost", len(interrupted), interrupted, sorted(released), len(requeued),
+                    requeued, retrained, analyses)  # fmt: skip
+    return Recovery(
+        tuple(interrupted),
+        tuple(sorted(released)),
+        tuple(requeued),
+        tuple(retrained),
+        tuple(analyses),
+    )

@@ -46,6 +46,7 @@ class _Tasks:
     mismatch_campaign: Any = None
     mismatch_run: Any = None
     allowable_drift: Any = None
+    breach_search: Any = None
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,10 @@ class JobSystem:
         n = self.headline_mc_runs if n_runs is None else int(n_runs)
         self._tasks.allowable_drift(int(campaign_id), n)
 
+    def enqueue_breach_search(self, campaign_id: int) -> None:
+        """Queue the twin breach search of a campaign's allowable-drift page."""
+        self._tasks.breach_search(int(campaign_id))
+
     def enqueue_mismatch_run(self, run_id: int) -> None:
         """Queue the sim-vs-real mismatch analysis of one run (its entry must be queued)."""
         self._tasks.mismatch_run(int(run_id))
@@ -108,7 +113,7 @@ def make_job_system(
     headline_mc_runs: int = 2000,
 ) -> JobSystem:
     """Register the tasks on ``huey`` and return the :class:`JobSystem` (call once per huey)."""
-    from app.jobs import headline, mismatch, runner, training
+    from app.jobs import breach, headline, mismatch, runner, training
 
     system = JobSystem(
         huey=huey,
@@ -153,5 +158,11 @@ def make_job_system(
     tasks.train_from = train_from
     tasks.cross_validate = cross_validate
     tasks.mismatch_campaign = mismatch_campaign
+
+    @huey.task(name="driftguard.breach_search", retries=0)
+    def breach_search(campaign_id: int) -> None:
+        breach.compute_and_store(system, campaign_id)
+
     tasks.mismatch_run = mismatch_run
+    tasks.breach_search = breach_search
     return system

@@ -8,7 +8,6 @@ back without its ``hx-trigger`` once the campaign is done, failed or cancelled.
 from __future__ import annotations
 
 import math
-import threading
 from typing import Annotated, Any
 
 import numpy as np
@@ -17,6 +16,8 @@ from pydantic import ValidationError
 from scipy import stats
 
 from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION
+from app.core.control import StopRule
+from app.jobs import breach as breach_jobs
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignStateError, PlanError
 from app.jobs.headline import queue as queue_headline
@@ -367,7 +368,9 @@ def campaign_summary(request: Request, campaign_id: int, session: SessionDep, us
                 "label": f"{reg.name}: quasi-static limit {reg.force_quasi_static_n:.0f} N",
             },
             "representatives": clean(_representatives(rows, runs)),
-            "stop_current_a": float(campaign.config.get("request", {}).get("stop_current_a", 1.75)),
+            "stop_current_a": float(
+                campaign.config.get("request", {}).get("stop_current_a", StopRule().threshold_a)
+            ),
             "gains": campaign.config.get("gains"),
             "preset_label": PRESET_LABELS.get(campaign.preset or "", campaign.preset or "—"),
         },
@@ -440,37 +443,28 @@ def campaign_compute_headline(campaign_id: int, jobs: JobsDep, user: CurrentUser
     return see_other(f"/campaigns/{campaign_id}/allowable-drift")
 
 
-_BREACH_LOCK = threading.Lock()
-
-
 @router.get("/campaigns/{campaign_id}/allowable-drift/breach")
 def campaign_breach_search(
     request: Request, campaign_id: int, session: SessionDep, user: CurrentUser
 ):
-    """Fragment: the twin's breach search (bisection on the drift rate; cached per region and
-    seed on the app, a few seconds the first time)."""
-    from app.core.params import PlantParams
-    from app.replication import breach_search
-
+    """Fragment: the twin's breach search as stored on the campaign (a background job,
+    :mod:`app.jobs.breach`): the result, a self-refreshing note while it runs, or a button."""
     campaign = repo.get_campaign(session, campaign_id)
-    reg = region(campaign.body_region)
-    seed = int(campaign.config.get("request", {}).get("seed", 0)) + 3
-    cache: dict[tuple[str, int], dict[str, Any]] | None = getattr(
-        request.app.state, "breach_cache", None
-    )
-    if cache is None:
-        cache = request.app.state.breach_cache = {}
-    key = (reg.region_id, seed)
-    error = None
-    with _BREACH_LOCK:
-        result = cache.get(key)
-        if result is None:
-            try:
-                result = cache[key] = clean(breach_search(PlantParams(), reg.region_id, seed=seed))
-            except Exception as exc:  # shown to the user; the page still renders
-                error = f"{type(exc).__name__}: {exc}"
     return render(
         request,
         "campaigns/_breach.html",
-        {"breach": result, "error": error, "region": reg, "campaign": campaign},
+        {"state": breach_jobs.stored(campaign), "campaign": campaign},
     )
+
+
+@router.post("/campaigns/{campaign_id}/allowable-drift/breach")
+def campaign_queue_breach_search(
+    request: Request, campaign_id: int, session: SessionDep, jobs: JobsDep, user: CurrentUser
+):
+    """Queue the twin breach search; the fragment (htmx) or back to the page (303)."""
+    repo.get_campaign(session, campaign_id)  # 404 for an unknown campaign
+    breach_jobs.queue(jobs, campaign_id)
+    if is_htmx(request):
+        session.expire_all()
+        return campaign_breach_search(request, campaign_id, session, user)
+    return see_other(f"/campaigns/{campaign_id}/allowable-drift")
