@@ -221,3 +221,63 @@ def test_a_new_effect_is_one_new_file(tmp_path):
     assert got["drawn"] == "ContactPreloadRamp"
     assert got["current_err"] < 1e-9  # the replay is the twin, sample for sample
     assert got["current_change"] > 1e-3  # and the effect is really in it (≈ r·1.5 N / k_t)
+
+
+#: Effects the conformance loop shows the analysis does not recover yet, as measured (strict:
+#: the day one passes, this test fails until its entry is removed).
+KNOWN_RECOVERY_GAPS = {
+    "cogging_ripple": "amplitude 33 % low after the 50-evaluation refit (13 % after 150): the "
+    "refit stops before it converges",
+    "stream_latency": "a 36 ms delay ends at 5 ms with the clock offset at its 12 ms bound, "
+    "the elastic law bent (a 5.0 N, b 285 /m) and the current at 4.4x its noise",
+    "stop_latency": "per-run delays of 20-100 ms end with the elastic law bent (a 25 N, "
+    "b 164 /m), the clock offset at its -12 ms bound and the current at 2.1x its noise",
+    "foam_toe": "the example toe (f 0.6, x_t 1.5 mm) is absorbed by the fitted elastic law: "
+    "the verdict is none",
+}
+
+
+@pytest.mark.parametrize(
+    "eid",
+    [
+        pytest.param(e, marks=pytest.mark.xfail(reason=KNOWN_RECOVERY_GAPS[e], strict=True))
+        if e in KNOWN_RECOVERY_GAPS
+        else e
+        for e in LIBRARY
+    ],
+)
+def test_the_analysis_recovers_each_library_effect_from_a_noisy_case(eid):
+    """Fit recovery, the other half of the conformance loop: every registered effect, drawn in
+    its fitter form at its ``example`` parameters into a noisy four-run case of the twin, is
+    named by the analysis (offered only that candidate, so the test is of the effect's own
+    starts, bounds and replay, not of the selection among candidates) and its parameters come
+    back within 25 % (per run where the fit has one value per run), and every channel ends within
+    1.3× its noise. A new effect
+    file is checked here without editing this test."""
+    from app.core.params import PlantParams
+    from app.mismatch.analyse import MismatchAnalyser
+    from app.mismatch.replay import run_data_from_bundle
+    from app.mismatch.simulate import simulate_case
+
+    plant = PlantParams(current_noise_a=0.01, sensor_noise_counts=300.0)
+    base = {  # the plant as the replay's baseline parameters
+        k: float(np.asarray(v))
+        for k, v in vars(plant).items()
+        if isinstance(v, int | float | np.ndarray) and np.size(v) == 1
+    }
+    base.setdefault("current_offset_a", 0.0)
+    cls = LIBRARY[eid]
+    effect = cls.from_fit(dict(cls.example), base, float(plant.lever_arm_m))
+    bundles = simulate_case(plant, [2.0, 4.0, 6.0, 4.0], [0.0, 0.0, 30.0, 60.0], seed=21,
+                            effects=[effect])  # fmt: skip
+    runs = [run_data_from_bundle(b) for b in bundles]
+    d = MismatchAnalyser(candidates=(eid,), max_effects=1).fit(runs).to_dict()
+    assert d["verdict"] == "explained" and [e["id"] for e in d["effects"]] == [eid], d["verdict"]
+    found = {**d["effects"][0]["parameters"], **d["effects"][0].get("per_run", {})}
+    for name, value in cls.example.items():
+        truth = np.asarray(value, float)
+        got = np.asarray(found[name], float)
+        if got.size == 1 and truth.size > 1:
+            truth = truth.mean()
+        assert got == pytest.approx(truth, rel=0.25), (name, got, truth, found)
+    assert max(d["rms_after_over_noise"].values()) < 1.3
