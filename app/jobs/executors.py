@@ -87,8 +87,8 @@ class SimulatedExecutor:
         runs = list(request.runs)
         out: list[RunRecording | None] = [None] * len(runs)
         groups: dict[tuple[float, str, int, int], list[int]] = {}
-        for i, run in enumerate(runs):
-            c = RunConditions.from_json(run.conditions)
+        conds = [RunConditions.from_json(run.conditions) for run in runs]
+        for i, (run, c) in enumerate(zip(runs, conds, strict=True)):
             key = (
                 run_duration_s(run.speed_deg_s, self.plant, c.hold_s),
                 c.stop_signal,
@@ -106,9 +106,7 @@ class SimulatedExecutor:
                 compensation=comp,
                 stop_signal=signal,
                 median_window=window,
-                stop_threshold_a=np.array(
-                    [RunConditions.from_json(runs[i].conditions).stop_current_a for i in idx]
-                ),
+                stop_threshold_a=np.array([conds[i].stop_current_a for i in idx]),
                 duration_s=duration,
             )
             batch = simulate(

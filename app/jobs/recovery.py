@@ -95,17 +95,11 @@ def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
     _, _, carried = _pending(system)
     lost: list[tuple[int, str]] = []
     with system.session_factory() as s:
-        offset = 0
-        while True:
-            page = repo.list_campaigns(s, limit=500, offset=offset)
-            for c in page.items:
-                for key in ANALYSIS_TASKS:
-                    state = (c.config or {}).get(key) or {}
-                    if state.get("status") in ("queued", "running") and (c.id, key) not in carried:
-                        lost.append((c.id, key))
-            offset += len(page.items)
-            if not page.items or offset >= page.total:
-                break
+        for c in _all_campaigns(s):
+            for key in ANALYSIS_TASKS:
+                state = (c.config or {}).get(key) or {}
+                if state.get("status") in ("queued", "running") and (c.id, key) not in carried:
+                    lost.append((c.id, key))
     for cid, key in lost:
         if key == campaign_jobs.HEADLINE_KEY:
             system.enqueue_allowable_drift(cid, n_runs=system.headline_mc_runs or MC_RUNS)
@@ -114,14 +108,18 @@ def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
     return lost
 
 
-def _active_campaigns(s) -> list:
+def _all_campaigns(s) -> list:
     out, offset = [], 0
     while True:
         page = repo.list_campaigns(s, limit=500, offset=offset)
-        out += [c for c in page.items if campaign_jobs.stage_index(c) is not None]
+        out += page.items
         offset += len(page.items)
         if not page.items or offset >= page.total:
             return out
+
+
+def _active_campaigns(s) -> list:
+    return [c for c in _all_campaigns(s) if campaign_jobs.stage_index(c) is not None]
 
 
 def _requeue_lost_work(system: JobSystem) -> tuple[list[int], list[int], list[int]]:
