@@ -402,3 +402,68 @@ def test_a_compensated_run_without_recorded_commands_is_flagged():
     (warning,) = a.to_dict()["warnings"]
     assert "run00" in warning and "controller.csv" in warning
     assert "Warning:" in render_html(a)
+
+
+def test_the_truth_check_tells_a_missed_effect_from_an_indistinguishable_one(prony):
+    from app.mismatch.oracle import INDISTINGUISHABLE, TRUTH_BETTER, is_miss, truth_check
+
+    runs, a = prony
+    # a ripple that is not there: the answer given (relaxation alone) explains the case as
+    # well as the "truth" with a ripple added
+    t = truth_check(a, ["tissue_relaxation", "cogging_ripple"])
+    assert t["given"] == ["tissue_relaxation"]
+    assert t["delta_bic"] <= a.delta_bic_threshold
+    assert t["diagnosis"] == INDISTINGUISHABLE
+    # an analysis that selects nothing misses a relaxation that the data show plainly
+    blind = MismatchAnalyser(max_effects=0).fit(runs)
+    assert blind.effects_ == [] and is_miss(["tissue_relaxation"], blind.effects_)
+    t = truth_check(blind, ["tissue_relaxation"])
+    assert t["diagnosis"] == TRUTH_BETTER and t["delta_bic"] > 1000
+    assert t["rms_after_over_noise"]["sensor"] < 1.3
+    with pytest.raises(ValueError, match="no_such_effect"):
+        truth_check(a, ["no_such_effect"])
+
+
+def test_misses_are_split_by_their_truth_check():
+    from app.mismatch.bench import miss_diagnosis
+
+    def lab(case, kind, ids, sim="twin"):
+        effects = [{"id": i, "magnitude": 1.0, "alternative": False} for i in ids]
+        return {"case": case, "kind": kind, "effects": effects, "simulator": sim}
+
+    def res(ids):
+        rms = {"current": 1.0, "sensor": 1.0}
+        verdict = "explained" if ids else "none"
+        effects = [{"id": i, "magnitude": 1.0} for i in ids]
+        return {"verdict": verdict, "effects": effects, "rms_after_over_noise": rms, "seconds": 1}
+
+    labels = [
+        lab("a", "single", ["foam_toe"]),  # missed, truth no better
+        lab("b", "pair", ["foam_toe", "sensor_creep"], "ivp"),  # creep missed, truth better
+        lab("c", "pair", ["stop_latency", "sensor_creep"]),  # hit
+        lab("d", "single", ["contact_damping"]),  # missed, never checked
+        lab("e", "null", []),
+    ]
+    results = {
+        "a": res([]),
+        "b": res(["foam_toe"]),
+        "c": res(["sensor_creep", "stop_latency"]),
+        "d": res(["foam_toe"]),
+        "e": res([]),
+    }
+    checks = {
+        "a": {"diagnosis": "indistinguishable", "delta_bic": 3.0},
+        "b": {"diagnosis": "truth_better", "delta_bic": 900.0},
+    }
+    m = miss_diagnosis(labels, results, checks)
+    assert m["n_misses"] == 3 and m["unchecked"] == ["d"]
+    assert (m["truth_better"], m["indistinguishable"]) == (1, 1)
+    assert m["by_simulator"] == {
+        "twin": {"truth_better": 0, "indistinguishable": 1},
+        "ivp": {"truth_better": 1, "indistinguishable": 0},
+    }
+    assert m["by_missed_effect"]["sensor_creep"] == {"truth_better": 1, "indistinguishable": 0}
+    assert m["by_missed_effect"]["foam_toe"] == {"truth_better": 0, "indistinguishable": 1}
+    # without case a: singles d (miss) only, pairs b (miss) and c (hit)
+    w = m["scores_without_indistinguishable"]
+    assert w["n_cases"] == 4 and w["single_accuracy"] == 0.0 and w["pair_both_found"] == 0.5

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -316,10 +316,13 @@ def _twin_case(rng, i: int, kind: str, seed: int, alt_fraction: float, vary_all:
     return bundles, label, resim, sigma
 
 
-def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
+def _analyse_one(args: tuple) -> tuple[dict, dict | None]:
     """DriftGuard's analysis of one case and, when ``sindy_path`` is given, PySINDy's on the
-    same baseline calibration (its time = the shared baseline's time + its own)."""
-    case_dir, result_path, sindy_path = args
+    same baseline calibration (its time = the shared baseline's time + its own). With
+    ``truth`` (the label's effect ids) and ``oracle_path``, a miss then gets its
+    :func:`~app.mismatch.oracle.truth_check`, written only after the blind result is."""
+    case_dir, result_path, sindy_path, *rest = args
+    truth, oracle_path = rest if rest else (None, None)
     from .analyse import analyse_case
 
     t0, c0 = time.perf_counter(), time.process_time()
@@ -328,6 +331,8 @@ def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
     d["wall_seconds"] = time.perf_counter() - t0
     d["cpu_seconds"] = time.process_time() - c0
     Path(result_path).write_text(json.dumps(d, default=float))
+    if oracle_path is not None and truth is not None:
+        _write_truth_check(a, truth, d, oracle_path)
     s = None
     if sindy_path is not None:
         try:
@@ -337,6 +342,68 @@ def _analyse_one(args: tuple[str, str, str | None]) -> tuple[dict, dict | None]:
             s.update(rms_after_over_noise=d["rms_before"], seconds=a.baseline_seconds_)
         Path(sindy_path).write_text(json.dumps(s, default=float))
     return d, s
+
+
+def _write_truth_check(a, truth: Sequence[str], d: dict, path: str) -> None:
+    """The miss diagnosis of one case (nothing for a hit or a null case)."""
+    from .oracle import is_miss, truth_check
+
+    given = [e["id"] for e in d["effects"]]
+    if not truth or not is_miss(truth, given):
+        return
+    c0 = time.process_time()
+    with single_threaded_blas():
+        t = truth_check(a, truth)
+    t["cpu_seconds"] = time.process_time() - c0
+    Path(path).write_text(json.dumps(t, default=float))
+
+
+def _truth_check_one(args: tuple[str, str, list[str], str]) -> str | None:
+    """Re-analyse one stored case (for a folder scored before the diagnosis existed) and write
+    its truth check; returns the case's name when the re-analysis gave another answer than the
+    stored result (then nothing is written)."""
+    case_dir, result_path, truth, oracle_path = args
+    from .analyse import analyse_case
+
+    a = analyse_case(case_dir)
+    d = a.to_dict()
+    stored = json.loads(Path(result_path).read_text())
+    if [e["id"] for e in stored["effects"]] != [e["id"] for e in d["effects"]]:
+        return Path(case_dir).name
+    _write_truth_check(a, truth, stored, oracle_path)
+    return None
+
+
+def truth_check_dir(out: str | Path, workers: int = 2) -> dict:
+    """Write ``out/results_oracle`` for the misses of a scored folder (re-analysing each, since
+    the fitted models are not stored) and score it again (:func:`score_dir`)."""
+    from .oracle import is_miss
+
+    out = Path(out)
+    labels = json.loads((out / "labels" / "labels.json").read_text())
+    (out / "results_oracle").mkdir(exist_ok=True)
+    jobs = []
+    for lab in labels:
+        res = json.loads((out / "results" / f"{lab['case']}.json").read_text())
+        truth = [e["id"] for e in lab["effects"]]
+        if truth and is_miss(truth, [e["id"] for e in res["effects"]]):
+            jobs.append(
+                (
+                    str(out / "cases" / lab["case"]),
+                    str(out / "results" / f"{lab['case']}.json"),
+                    truth,
+                    str(out / "results_oracle" / f"{lab['case']}.json"),
+                )
+            )
+    if workers <= 1:
+        differ = [_truth_check_one(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            differ = list(pool.map(_truth_check_one, jobs))
+    scores = score_dir(out)
+    scores["miss_diagnosis"]["reanalysis_differed"] = [c for c in differ if c]
+    (out / "scores.json").write_text(json.dumps(scores, indent=1))
+    return scores
 
 
 def sindy_on_baseline(a) -> dict:
@@ -367,18 +434,29 @@ def sindy_on_baseline(a) -> dict:
 
 
 def run_blind(
-    out: Path, names: Sequence[str], workers: int = 2, *, sindy: bool = False
+    out: Path,
+    names: Sequence[str],
+    workers: int = 2,
+    *,
+    sindy: bool = False,
+    truths: Mapping[str, Sequence[str]] | None = None,
 ) -> tuple[dict[str, dict], dict[str, dict]]:
-    """Analyse every case (reads only ``out/cases``), writing ``out/results`` (and
-    ``out/results_sindy`` with ``sindy``): (DriftGuard results, PySINDy results)."""
+    """Analyse every case (the analysis reads only ``out/cases``), writing ``out/results``
+    (and ``out/results_sindy`` with ``sindy``): (DriftGuard results, PySINDy results). With
+    ``truths`` (case → true effect ids) each miss's truth check goes to ``out/results_oracle``
+    once its blind result is written."""
     (out / "results").mkdir(parents=True, exist_ok=True)
     if sindy:
         (out / "results_sindy").mkdir(parents=True, exist_ok=True)
+    if truths is not None:
+        (out / "results_oracle").mkdir(parents=True, exist_ok=True)
     jobs = [
         (
             str(out / "cases" / n),
             str(out / "results" / f"{n}.json"),
             str(out / "results_sindy" / f"{n}.json") if sindy else None,
+            list(truths[n]) if truths is not None else None,
+            str(out / "results_oracle" / f"{n}.json") if truths is not None else None,
         )
         for n in names
     ]
@@ -548,13 +626,80 @@ def _detectable_scores(
 SUBSETS: dict[str, str] = {"detectable": "signature_snr", "identifiable": "unabsorbed_snr"}
 
 
-def add_scores(scores: dict, labels: Sequence[dict], results: dict, sindy_results: dict) -> dict:
+def miss_diagnosis(
+    labels: Sequence[dict], results: dict[str, dict], checks: Mapping[str, dict]
+) -> dict:
+    """How the misses split (:mod:`app.mismatch.oracle`): ``truth_better`` (the data favour
+    the true effects: a search or selection failure) and ``indistinguishable`` (the answer
+    given explains the case as well as the truth), overall, per simulator and per missed
+    effect id, and the scores over the cases left when the indistinguishable misses are set
+    aside (``scores_without_indistinguishable``). ``unchecked``: misses without a check."""
+    from .oracle import INDISTINGUISHABLE, TRUTH_BETTER, is_miss
+
+    out: dict = {"n_misses": 0, TRUTH_BETTER: 0, INDISTINGUISHABLE: 0, "unchecked": []}
+    by_sim: dict[str, dict[str, int]] = {}
+    by_effect: dict[str, dict[str, int]] = {}
+    cases: dict[str, dict] = {}
+    drop = set()
+    for lab in labels:
+        truth = [e["id"] for e in lab["effects"]]
+        given = [e["id"] for e in results[lab["case"]]["effects"]]
+        if not truth or not is_miss(truth, given):
+            continue
+        out["n_misses"] += 1
+        chk = checks.get(lab["case"])
+        if chk is None:
+            out["unchecked"].append(lab["case"])
+            continue
+        dx = chk["diagnosis"]
+        out[dx] += 1
+        zero = {TRUTH_BETTER: 0, INDISTINGUISHABLE: 0}
+        by_sim.setdefault(lab.get("simulator", "twin"), dict(zero))[dx] += 1
+        missed = [t for t in truth if t not in given] or truth
+        for t in missed:
+            by_effect.setdefault(t, dict(zero))[dx] += 1
+        cases[lab["case"]] = {
+            "kind": lab["kind"],
+            "truth": truth,
+            "given": given,
+            "delta_bic": chk["delta_bic"],
+            "diagnosis": dx,
+        }
+        if dx == INDISTINGUISHABLE:
+            drop.add(lab["case"])
+    out["by_simulator"] = by_sim
+    out["by_missed_effect"] = dict(sorted(by_effect.items()))
+    out["cases"] = cases
+    kept = [lab for lab in labels if lab["case"] not in drop]
+    out["scores_without_indistinguishable"] = {
+        k: v
+        for k, v in score(kept, results).items()
+        if k in ("n_cases", "n_single", "n_pair", "n_null", "single_accuracy", "pair_both_found")
+    }
+    out["definition"] = (
+        "each miss's true effect set fitted from the analysis's final model with its own "
+        "starts and budget (app/mismatch/oracle.py); delta_bic = BIC(answer given) − "
+        "BIC(truth); truth_better when above the analysis's delta_bic_threshold"
+    )
+    return out
+
+
+def add_scores(
+    scores: dict,
+    labels: Sequence[dict],
+    results: dict,
+    sindy_results: dict,
+    checks: Mapping[str, dict] | None = None,
+) -> dict:
     """``by_simulator``, ``detectable``, ``identifiable`` (where the labels carry the
-    measure) and (with PySINDy results) ``pysindy`` with its own."""
+    measure), with ``checks`` (case → truth check) ``miss_diagnosis`` and (with PySINDy
+    results) ``pysindy`` with its own."""
     scores["by_simulator"] = _by_simulator(labels, results)
     for name, key in SUBSETS.items():
         if (det := _detectable_scores(labels, results, key)) is not None:
             scores[name] = det
+    if checks is not None:
+        scores["miss_diagnosis"] = miss_diagnosis(labels, results, checks)
     if sindy_results:
         scores["pysindy"] = score(labels, sindy_results)
         scores["pysindy"]["by_simulator"] = _by_simulator(labels, sindy_results)
@@ -562,6 +707,14 @@ def add_scores(scores: dict, labels: Sequence[dict], results: dict, sindy_result
             if (det := _detectable_scores(labels, sindy_results, key)) is not None:
                 scores["pysindy"][name] = det
     return scores
+
+
+def _read_checks(out: Path) -> dict[str, dict] | None:
+    """The truth checks in ``out/results_oracle`` (None without that folder)."""
+    odir = out / "results_oracle"
+    if not odir.is_dir():
+        return None
+    return {f.stem: json.loads(f.read_text()) for f in sorted(odir.glob("*.json"))}
 
 
 def score_dir(out: str | Path) -> dict:
@@ -588,7 +741,7 @@ def score_dir(out: str | Path) -> dict:
     if sindy_results and len(sindy_results) != len(labels):
         raise FileNotFoundError(f"{sdir}: {len(sindy_results)} of {len(labels)} results")
     old = json.loads((out / "scores.json").read_text()) if (out / "scores.json").is_file() else {}
-    scores = add_scores(score(labels, results), labels, results, sindy_results)
+    scores = add_scores(score(labels, results), labels, results, sindy_results, _read_checks(out))
     for k in ("seed", "workers", "generation_seconds", "total_seconds", "simulators", "command"):
         if k in old:
             scores[k] = old[k]
@@ -629,10 +782,11 @@ def run_benchmark(
         workers=workers,
     )
     t_gen = time.perf_counter() - t0
+    truths = {lab["case"]: [e["id"] for e in lab["effects"]] for lab in labels}
     results, sindy_results = run_blind(
-        out, [lab["case"] for lab in labels], workers=workers, sindy=sindy
+        out, list(truths), workers=workers, sindy=sindy, truths=truths
     )
-    scores = add_scores(score(labels, results), labels, results, sindy_results)
+    scores = add_scores(score(labels, results), labels, results, sindy_results, _read_checks(out))
     sims = ",".join(simulators)
     scores.update(
         {

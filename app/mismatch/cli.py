@@ -135,12 +135,42 @@ def bench_mismatch_command(
                 f"{d['effects_below_threshold']} of {d['effects_total']} effects below): "
                 f"single {d['single_accuracy']}, pairs {d['pair_both_found']}"
             )
+    _echo_diagnosis(s)
     if "pysindy" in s:
         p = s["pysindy"]
         typer.echo(
             f"pysindy: single {p['single_accuracy']}, pairs {p['pair_both_found']}, "
             f"null FDR {p['null_false_discovery']}, {p['seconds_per_case']} s/case"
         )
+
+
+@bench_app.command("mismatch-diagnose")
+def bench_mismatch_diagnose_command(
+    out: Annotated[Path, typer.Argument(help="A folder written by `bench mismatch`.")],
+    workers: Annotated[int, typer.Option("--workers", help="Parallel re-analyses.")] = 2,
+) -> None:
+    """Diagnose the misses of a scored benchmark folder: fit each miss's true effects from
+    the analysis's answer and say whether the data favour them (truth_better) or not
+    (indistinguishable); rewrites DIR/scores.json with miss_diagnosis. New runs of
+    `bench mismatch` do this themselves."""
+    from .bench import truth_check_dir
+
+    if not (out / "labels" / "labels.json").is_file():
+        raise typer.BadParameter(f"{out}: no labels/labels.json", param_hint="OUT")
+    s = truth_check_dir(out, workers=workers)
+    _echo_diagnosis(s)
+
+
+def _echo_diagnosis(s: dict) -> None:
+    if (m := s.get("miss_diagnosis")) is None:
+        return
+    w = m["scores_without_indistinguishable"]
+    typer.echo(
+        f"misses {m['n_misses']}: truth_better {m['truth_better']}, indistinguishable "
+        f"{m['indistinguishable']}, unchecked {len(m['unchecked'])}; without the "
+        f"indistinguishable ({w['n_cases']} cases): single {w['single_accuracy']}, "
+        f"pairs {w['pair_both_found']}"
+    )
 
 
 #: A stand-alone app (for testing the commands before they are mounted).
