@@ -53,6 +53,9 @@ def test_benchmark_subset_scores(bench):
     # one pair case is no score: the benchmark's is in README / benchmarks/results)
     assert sum(map(sum, s["confusion"]["counts"])) == 2
     assert s["median_param_rel_error"] <= 0.25
+    # every miss gets its truth check after its blind result
+    m = s["miss_diagnosis"]
+    assert m["unchecked"] == [] and m["n_misses"] == m["truth_better"] + m["indistinguishable"]
 
 
 def test_benchmark_labels_each_effect_with_its_signature(bench):
