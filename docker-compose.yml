@@ -40,7 +40,14 @@ services:
     image: driftguard:latest
     # db upgrade runs at serve start; the queue is consumed by the worker service.
     command: ["driftguard", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
-    environment: *driftguard-env
+    environment:
+      <<: *driftguard-env
+      # the first admin's password on an empty store (else a one-time password is printed in
+      # the web log); sessions are signed with a key kept in /data unless one is given
+      DRIFTGUARD_ADMIN_PASSWORD: ${DRIFTGUARD_ADMIN_PASSWORD:-}
+      DRIFTGUARD_SECRET_KEY: ${DRIFTGUARD_SECRET_KEY:-}
+      # set to 1 behind the TLS reverse proxy (the cookie then travels over HTTPS only)
+      DRIFTGUARD_COOKIE_SECURE: ${DRIFTGUARD_COOKIE_SECURE:-0}
     ports:
       - "8000:8000"
     volumes:

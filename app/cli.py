@@ -256,10 +256,12 @@ def _session():
 def _mount_subcommands() -> None:
     from .devices.fake_ur.cli import app as fake_ur_app
     from .mismatch.cli import bench_app, mismatch_command
+    from .web.accounts_cli import register as register_accounts
     from .web.cli import register as register_web
 
     app.add_typer(fake_ur_app)
     register_web(app)
+    register_accounts(app)
     app.command("mismatch")(mismatch_command)
     app.add_typer(bench_app, name="bench")
 

@@ -63,6 +63,18 @@ class Settings(BaseSettings):
     #: rebinds its DNS name to this address cannot drive the service from a browser. Add the
     #: name users type (or the reverse proxy's) when serving beyond loopback.
     allowed_hosts: str = "127.0.0.1,localhost,[::1]"
+    #: Key that signs browser session cookies (``DRIFTGUARD_SECRET_KEY``); empty → a random
+    #: key kept in ``<data_dir>/secret_key`` (mode 0600), made on first use. Several web
+    #: processes behind one proxy must share it.
+    secret_key: str = ""
+    #: Send the session cookie only over HTTPS (``DRIFTGUARD_COOKIE_SECURE=1``): set it behind
+    #: a TLS reverse proxy.
+    cookie_secure: bool = False
+    #: Browser session lifetime, s (``DRIFTGUARD_SESSION_MAX_AGE_S``; default 12 h).
+    session_max_age_s: int = Field(default=12 * 3600, ge=60, le=30 * 86400)
+    #: Password of the ``admin`` created on a store without users (``DRIFTGUARD_ADMIN_PASSWORD``,
+    #: for provisioning); empty → a generated one-time password, printed once by ``serve``.
+    admin_password: str = ""
 
     @property
     def allowed_host_list(self) -> list[str]:
@@ -111,6 +123,33 @@ class Settings(BaseSettings):
         if url is not None and url.get_backend_name() == "sqlite" and url.database:
             return Path(url.database).expanduser().resolve()
         return None
+
+
+SECRET_KEY_FILENAME = "secret_key"
+
+
+def session_secret(settings: Settings) -> str:
+    """``settings.secret_key``, or the key in ``<data_dir>/secret_key`` (made on first use,
+    readable by its owner only)."""
+    if settings.secret_key:
+        return settings.secret_key
+    import os
+    import secrets
+
+    path = settings.data_dir / SECRET_KEY_FILENAME
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:
+            pass  # another process made it first
+        else:
+            with os.fdopen(fd, "w") as f:
+                f.write(secrets.token_urlsafe(48))
+    key = path.read_text().strip()
+    if len(key) < 32:
+        raise ValueError(f"{path}: the session key is shorter than 32 characters")
+    return key
 
 
 def _comma_list(value: str) -> list[str]:

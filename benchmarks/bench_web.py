@@ -28,6 +28,16 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results" / "web.json"
 
 
+def _sign_in(client) -> None:
+    """An admin token for the benchmark's client (every route but health needs one)."""
+    from app.services.accounts import create_token, create_user
+
+    with client.app.state.runtime.session_factory() as s:
+        create_user(s, f"bench-{id(client)}", "admin", "benchmark passphrase")
+        _, token = create_token(s, f"bench-{id(client)}", "admin")
+    client.headers["Authorization"] = f"Bearer {token}"
+
+
 def bench_campaign(tmp: Path) -> dict:
     from app.jobs import campaigns as cj
     from app.jobs.campaigns import CampaignRequest
@@ -104,6 +114,7 @@ def bench_series(tmp: Path, n: int = 1_000_000, repeats: int = 15) -> dict:
         repo.save_series(s, run.id, {"sensor.force_n": (t, force, "N")})
     times = []
     with TestClient(app) as client:
+        _sign_in(client)
         for i in range(repeats):
             params = {"max_points": 2000}
             if i % 3 == 2:  # zoomed x-ranges as well as the full view
@@ -163,6 +174,7 @@ def bench_run_page(tmp: Path, n: int = 1_000_000, repeats: int = 5) -> dict:
     fetched = [*channels, "derived.force_n", "derived.deformation_mm"]
     html_times, total_times = [], []
     with TestClient(app) as client:
+        _sign_in(client)
         for _ in range(repeats):
             t0 = time.perf_counter()
             r = client.get(f"/runs/{run.id}")

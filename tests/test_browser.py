@@ -12,6 +12,7 @@ Screenshots go to ``test-artifacts/`` (gitignored). Skipped when chromium is abs
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -54,6 +55,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     env = {**os.environ, "DRIFTGUARD_DATA_DIR": str(data)}
     env.pop("DRIFTGUARD_DATABASE_URL", None)
     env.pop("DRIFTGUARD_QUEUE_URL", None)
+    env.pop("DRIFTGUARD_ADMIN_PASSWORD", None)
     log_path = data / "server.log"
     log = log_path.open("w")
     cmd = [
@@ -85,6 +87,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             if time.monotonic() > deadline:
                 pytest.fail(f"server did not start:\n{log_path.read_text()[-4000:]}")
             time.sleep(0.3)
+        # the store was empty: serve created "admin" and printed its one-time password once
+        m = re.search(r"shown only now:\s+(\S+)", log_path.read_text())
+        assert m, f"no one-time admin password in the log:\n{log_path.read_text()[-4000:]}"
+        STATE["one_time_password"] = m.group(1)
         yield base
     finally:
         proc.terminate()
@@ -108,6 +114,40 @@ def browser() -> Iterator[object]:
             yield b
         finally:
             b.close()
+
+
+#: What the admin's one-time password is changed to (over HTTP, as a first sign-in would).
+ADMIN_PASSWORD = "browser walk passphrase 1"
+
+
+@pytest.fixture(scope="module")
+def admin_password(server: str) -> str:
+    """Sign in once with the printed one-time password and set :data:`ADMIN_PASSWORD` (the
+    forced change of a first sign-in), as a form-posting client would."""
+
+    def csrf(html: str) -> str:
+        m = re.search(r'name="csrf_token" value="([^"]+)"', html)
+        assert m
+        return m.group(1)
+
+    otp = str(STATE["one_time_password"])
+    with httpx.Client(base_url=server, timeout=30) as c:
+        form = {"username": "admin", "password": otp, "csrf_token": csrf(c.get("/login").text)}
+        r = c.post("/login", data=form)
+        assert r.status_code == 303 and r.headers["location"] == "/account/password"
+        token = csrf(c.get("/account/password").text)
+        form = {"current": otp, "new": ADMIN_PASSWORD, "repeat": ADMIN_PASSWORD}
+        r = c.post("/account/password", data={**form, "csrf_token": token})
+        assert r.status_code == 303, r.text[:500]
+    return ADMIN_PASSWORD
+
+
+def _sign_in(pg, password: str) -> None:
+    """Fill the sign-in form the browser was sent to."""
+    pg.wait_for_url("**/login**")
+    pg.get_by_label("User name").fill("admin")
+    pg.get_by_label("Password", exact=True).fill(password)
+    pg.get_by_role("button", name="Sign in").click()
 
 
 @pytest.fixture
@@ -137,11 +177,14 @@ def _traces(pg, selector: str) -> int:
     return pg.locator(f"{selector} .main-svg .scatterlayer .trace").count()
 
 
-def test_main_path_paper_replication(server: str, page) -> None:
+def test_main_path_paper_replication(server: str, admin_password: str, page) -> None:
     pg, errors = page
-    # a new user lands on the campaigns page
+    # a new visitor is sent to the sign-in page, and from there to the campaigns page
     pg.goto(server + "/")
-    assert pg.url.endswith("/campaigns")
+    assert "/login" in pg.url
+    _sign_in(pg, admin_password)
+    pg.wait_for_url("**/campaigns")
+    assert "admin (admin)" in pg.locator(".topbar-user").inner_text()
     assert pg.locator("h1").inner_text() == "Campaigns"
     _shot(pg, "01-campaigns-empty")
 
@@ -218,11 +261,13 @@ def test_main_path_paper_replication(server: str, page) -> None:
     assert errors == [], errors
 
 
-def test_pdf_report_download(server: str, page) -> None:
+def test_pdf_report_download(server: str, admin_password: str, page) -> None:
     if "summary" not in STATE:
         pytest.skip("the main-path walk did not reach the summary")
     pg, errors = page
     pg.goto(str(STATE["summary"]))
+    _sign_in(pg, admin_password)
+    pg.wait_for_url(str(STATE["summary"]))
     link = pg.locator("#pdf-link")
     href = link.get_attribute("href")
     assert href == f"/api/v1/campaigns/{STATE['campaign_id']}/report.pdf"
@@ -238,7 +283,7 @@ def test_pdf_report_download(server: str, page) -> None:
     assert errors == [], errors
 
 
-def test_api_docs_render_offline(server: str, page) -> None:
+def test_api_docs_render_offline(server: str, admin_password: str, page) -> None:
     """/docs (Swagger UI) and /redoc draw the API from local files: every request that leaves
     127.0.0.1 is refused, as on an air-gapped cell network. (ReDoc's bundle asks for its own
     "powered by" logo image at cdn.redoc.ly; the page does not need it.)"""
@@ -255,6 +300,8 @@ def test_api_docs_render_offline(server: str, page) -> None:
 
     pg.route("**/*", only_local)
     pg.goto(server + "/docs")
+    _sign_in(pg, admin_password)
+    pg.wait_for_url("**/docs")
     pg.wait_for_selector(".swagger-ui .info .title", timeout=30_000)
     assert "DriftGuard" in pg.locator(".swagger-ui .info .title").inner_text()
     assert pg.locator(".opblock").count() > 20  # the operations are listed

@@ -26,6 +26,7 @@ from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -118,6 +119,7 @@ def test_api_refuses_a_bad_hardware_device_and_accepts_a_good_one(tmp_path: Path
     settings = get_settings(data_dir=tmp_path / "data", device_hosts="192.168.10.0/24,ursim")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         bad = {"kind": "robot", "name": "ur10", "backend": "ur", "config": {"rtde_port": 30004}}
         r = client.post("/api/v1/devices", json=bad)
         assert r.status_code == 422
@@ -200,6 +202,7 @@ def test_a_campaign_on_the_fake_cell_runs_through_the_executor(factory, tmp_path
     assert runs[0].conditions["cycle_s"] == pytest.approx(0.008)  # the robot's, not the plan's
     settings = get_settings(data_dir=tmp_path)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         page = client.get(f"/runs/{runs[0].id}")
         pdf = client.get(f"/api/v1/runs/{runs[0].id}/report.pdf")
     assert page.status_code == 200
@@ -314,6 +317,7 @@ def test_a_running_physical_run_offers_stop_the_robot(factory, tmp_path: Path) -
         repo.start_run(s, phys.id, device_cell_id="robot-1")
         repo.start_run(s, sim.id)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         physical_page = client.get(f"/runs/{phys.id}").text
         sim_page = client.get(f"/runs/{sim.id}").text
     assert 'id="stop-run"' in physical_page and "STOP the robot" in physical_page

@@ -26,6 +26,7 @@ from app.core.twin import Conditions, simulate
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 LIMIT_N = 160.0
 
@@ -122,6 +123,7 @@ def served(tmp_path_factory) -> Iterator[tuple[TestClient, int]]:
     settings = get_settings(data_dir=tmp / "data", headline_mc_runs=400)
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         body = {
             "name": "d-star",
             "preset": "custom",

@@ -28,6 +28,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from tests.auth_helpers import sqlite_url_of, token_for_store
+
 KILLS = int(os.environ.get("DRIFTGUARD_KILL_TEST_KILLS", "20"))
 #: Seconds to wait for the server to answer after a (re)start.
 START_TIMEOUT_S = 90.0
@@ -53,6 +55,10 @@ class Server:
         self.env = {**os.environ, "DRIFTGUARD_DATA_DIR": str(data)}
         self.env.pop("DRIFTGUARD_DATABASE_URL", None)
         self.env.pop("DRIFTGUARD_QUEUE_URL", None)
+        # a rig's engineer token, made in the store before the first start
+        self.headers = {
+            "Authorization": "Bearer " + token_for_store(sqlite_url_of(data), "engineer")
+        }
 
     def start(self) -> None:
         log = self.log_path.open("a")
@@ -97,7 +103,10 @@ class Server:
         return self.log_path.read_text()[-4000:] if self.log_path.exists() else ""
 
     def api(self, method: str, path: str, **kw) -> httpx.Response:
-        return httpx.request(method, self.base + "/api/v1" + path, timeout=30, **kw)
+        headers = {**self.headers, **kw.pop("headers", {})}
+        return httpx.request(
+            method, self.base + "/api/v1" + path, timeout=30, headers=headers, **kw
+        )
 
 
 def _campaign(server: Server, i: int) -> int:

@@ -17,6 +17,7 @@ from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import make_engine, make_session_factory, upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 REQ = CampaignRequest(
     name="orphans",
@@ -156,8 +157,10 @@ def test_the_web_app_recovers_at_start_when_asked(tmp_path: Path) -> None:
         run = repo.list_runs(s, campaign_id=cid).items[0]
         repo.start_run(s, run.id)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         assert client.get(f"/api/v1/runs/{run.id}").json()["status"] == "running"
     with TestClient(create_app(settings, immediate_queue=True, recover_orphans=True)) as client:
+        sign_in(client)
         body = client.get(f"/api/v1/runs/{run.id}").json()
         assert body["status"] == "interrupted"
         assert "worker executing it stopped" in body["error"]

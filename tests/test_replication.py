@@ -10,6 +10,7 @@ import pytest
 from app.core.units import deg_to_rad
 from app.nn.artefact import load_model
 from app.replication import paper_table, replicate, write_outputs
+from tests.auth_helpers import sign_in
 
 pytestmark = pytest.mark.slow
 
@@ -207,6 +208,7 @@ def test_the_web_service_tunes_the_same_gains_as_the_cli(rep, tmp_path):
     settings = get_settings(data_dir=tmp_path / "data", headline_mc_runs=0)
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         r = client.post(
             "/api/v1/campaigns",
             json={"name": "paper", "preset": "paper-replication", "seed": 0, "queue": True},

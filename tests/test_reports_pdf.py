@@ -19,6 +19,7 @@ from app.reports.pdf import CAMPAIGN_SECTIONS
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 
@@ -43,6 +44,7 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
     settings = get_settings(data_dir=tmp_path / "data")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as c:
+        sign_in(c)
         yield c
 
 

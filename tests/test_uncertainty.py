@@ -35,6 +35,7 @@ from app.core.twin import Conditions, simulate
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 
 def test_calibration_covariance_matches_numpy_polyfit() -> None:
@@ -211,6 +212,7 @@ def test_a_campaign_within_u_of_the_limit_is_inconclusive(near_limit_runs, tmp_p
     settings = get_settings(data_dir=tmp_path / "data")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         up = client.post(
             "/api/v1/bundles",
             files={"file": ("case.zip", Path(zpath).read_bytes(), "application/zip")},

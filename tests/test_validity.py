@@ -33,6 +33,7 @@ from app.core.twin import Conditions, simulate
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 REASONS = (
     "no_contact",
@@ -247,6 +248,7 @@ def uploaded(twin_runs, tmp_path_factory) -> Iterator[tuple[TestClient, dict[str
     settings = get_settings(data_dir=tmp / "data")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as client:
+        sign_in(client)
         up = client.post(
             "/api/v1/bundles",
             files={"file": ("case.zip", Path(zpath).read_bytes(), "application/zip")},

@@ -17,6 +17,7 @@ from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 SHORT = {"preset": "custom", "speeds_deg_s": [8.0], "hold_s": 1.0, "repetitions": 1}
 
@@ -26,6 +27,7 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
     settings = get_settings(data_dir=tmp_path / "data")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as c:
+        sign_in(c)
         yield c
 
 
@@ -122,6 +124,7 @@ def test_security_headers_and_trusted_hosts(client: TestClient, tmp_path: Path) 
     assert settings.allowed_host_list == ["cell-a.lab"]
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True), base_url="http://cell-a.lab") as c:
+        sign_in(c)
         assert c.get("/api/v1/health").status_code == 200
         assert c.get("/api/v1/health", headers={"host": "127.0.0.1:8000"}).status_code == 400
 
@@ -434,6 +437,7 @@ def test_a_server_error_names_a_request_id_not_the_exception(
         raise RuntimeError("cannot open /srv/driftguard/secret.db")
 
     with TestClient(app, raise_server_exceptions=False) as c, caplog.at_level("ERROR"):
+        sign_in(c)
         body = _problem(c.get("/api/v1/_boom"), 500)
     assert "secret" not in body["detail"] and "RuntimeError" not in body["detail"]
     assert body["request_id"] in body["detail"]

@@ -31,6 +31,7 @@ from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 PROBLEM = "application/problem+json"
 #: Keys of the analysis JSON that are part of the interface (issue 5).
@@ -71,6 +72,7 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
     settings = get_settings(data_dir=tmp_path / "data")
     upgrade_database(settings.database_url)
     with TestClient(create_app(settings, immediate_queue=True)) as c:
+        sign_in(c)
         yield c
 
 

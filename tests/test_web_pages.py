@@ -16,6 +16,7 @@ from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from tests.auth_helpers import sign_in
 
 SHORT = {"preset": "custom", "speeds_deg_s": [8.0], "hold_s": 1.0, "repetitions": 1}
 FAST_TRAINING = {"max_iter": 30, "cv_folds": 2}
@@ -29,6 +30,7 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
     with app.state.runtime.session_factory() as s:
         ensure_sim_devices(s)
     with TestClient(app) as c:
+        sign_in(c)
         yield c
 
 

@@ -208,3 +208,50 @@ class SeriesRow(Base):
     time: Mapped[bytes | None] = mapped_column(LargeBinary)
     #: Hex SHA-256 of the raw float64 time bytes when a ``time`` blob is stored.
     time_sha256: Mapped[str | None] = mapped_column(String(64))
+
+
+#: Roles, least to most privileged (``users.role``, ``api_tokens.role``; CHECK constraints).
+ROLES: tuple[str, ...] = ("viewer", "engineer", "admin")
+
+
+class UserRow(Base):
+    """A person (or a rig's service account) who may sign in. Never deleted: disabled."""
+
+    __tablename__ = "users"
+    __table_args__ = (
+        CheckConstraint(_in_list("role", ROLES), name="role"),
+        UniqueConstraint("name"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64))
+    role: Mapped[str] = mapped_column(String(16))
+    #: argon2id hash (PHC string, ``$argon2id$…``); never the password.
+    password_hash: Mapped[str] = mapped_column(String(255))
+    #: True for a generated one-time password: the next sign-in must set a new one.
+    password_expired: Mapped[bool] = mapped_column(Boolean, default=False)
+    disabled: Mapped[bool] = mapped_column(Boolean, default=False)
+    #: Raised by a password change or a disable: browser sessions of older versions end.
+    session_version: Mapped[int] = mapped_column(Integer, default=1)
+    created_at: Mapped[float] = mapped_column(Double, default=_now_s)
+
+
+class ApiTokenRow(Base):
+    """A bearer token for the REST API: stored as the SHA-256 of its secret (shown once)."""
+
+    __tablename__ = "api_tokens"
+    __table_args__ = (CheckConstraint(_in_list("role", ROLES), name="role"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="RESTRICT"), index=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    #: A token acts with this role, never above its user's.
+    role: Mapped[str] = mapped_column(String(16))
+    #: Hex SHA-256 of the token's secret part.
+    secret_sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[float] = mapped_column(Double, default=_now_s)
+    #: Unix seconds; every token expires.
+    expires_at: Mapped[float] = mapped_column(Double)
+    revoked_at: Mapped[float | None] = mapped_column(Double)
+    last_used_at: Mapped[float | None] = mapped_column(Double)
+

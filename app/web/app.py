@@ -17,15 +17,17 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 from fastapi_offline import FastAPIOffline
+from starlette.middleware.sessions import SessionMiddleware
 
 from app import __version__
 from app.jobs.queue import make_consumer
 from app.jobs.recovery import recover_orphaned_runs
-from app.settings import Settings, get_settings
+from app.settings import Settings, get_settings, session_secret
+from app.web.auth import SESSION_COOKIE, AuthMiddleware, LoginThrottle, csrf_protect
 from app.web.openapi_problems import install_problem_openapi
 from app.web.pages import install_pages
 from app.web.problems import install_problem_handlers
@@ -86,11 +88,24 @@ def create_app(
     )
     app.state.runtime = runtime
     app.state.templates = Jinja2Templates(directory=str(TEMPLATES_DIR))
+    app.state.login_throttle = LoginThrottle()
     install_problem_handlers(app)
     install_problem_openapi(app)
+    # inside out: the session cookie is read before the principal, both after the host and
+    # origin checks (app.web.security)
+    app.add_middleware(AuthMiddleware, session_factory=runtime.session_factory)
+    app.add_middleware(
+        SessionMiddleware,
+        secret_key=session_secret(settings),
+        session_cookie=SESSION_COOKIE,
+        max_age=settings.session_max_age_s,
+        same_site="lax",
+        https_only=settings.cookie_secure,
+    )
     install_security(app, settings.allowed_host_list)
-    app.include_router(api_router())
+    csrf = [Depends(csrf_protect)]
+    app.include_router(api_router(), dependencies=csrf)
     app.include_router(assets_router)
-    install_pages(app)
+    install_pages(app, dependencies=csrf)
     app.mount("/static", StaticFiles(directory=str(STATIC_DIR), check_dir=False), name="static")
     return app

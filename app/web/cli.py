@@ -48,6 +48,30 @@ def _ensure_sim_devices() -> None:
         engine.dispose()
 
 
+def _ensure_admin() -> None:
+    """On a store without users, create ``admin`` and print its one-time password once."""
+    from app.services.accounts import ensure_admin
+    from app.settings import get_settings
+    from app.storage.db import make_engine, make_session_factory
+
+    settings = get_settings()
+    engine = make_engine(settings.database_url)
+    try:
+        with make_session_factory(engine)() as session:
+            generated = ensure_admin(session, settings.admin_password or None)
+    finally:
+        engine.dispose()
+    if generated:
+        bar = "=" * 72
+        typer.echo(
+            f"{bar}\nCreated user 'admin' (role admin). One-time password, shown only now:\n"
+            f"    {generated}\nSign in at /login and set your own; add users with "
+            f"'driftguard user add'.\n{bar}"
+        )
+    elif settings.admin_password:
+        pass  # users exist: DRIFTGUARD_ADMIN_PASSWORD only provisions an empty store
+
+
 @cli.command()
 def serve(
     host: Annotated[str, typer.Option(help="Bind address.")] = "127.0.0.1",
@@ -72,13 +96,16 @@ def serve(
     logging.basicConfig(level=logging.INFO)
     typer.echo(f"database at head: {_upgrade()}")
     _ensure_sim_devices()
+    _ensure_admin()
+    settings = get_settings()
     if host not in ("127.0.0.1", "localhost", "::1"):
         typer.echo(
-            f"WARNING: serving on {host}:{port} beyond loopback, over plain HTTP, and without "
-            "user accounts: anyone who reaches this port can queue, cancel and STOP runs. Put "
-            "it behind a TLS reverse proxy on a closed cell network. Only these Host names are "
-            f"answered: {', '.join(get_settings().allowed_host_list)} "
-            "(DRIFTGUARD_ALLOWED_HOSTS).",
+            f"WARNING: serving on {host}:{port} beyond loopback over plain HTTP: passwords, "
+            "session cookies and API tokens cross the network in clear. Put it behind a TLS "
+            "reverse proxy (README) and set DRIFTGUARD_COOKIE_SECURE=1"
+            + ("" if settings.cookie_secure else " (it is off now)")
+            + ". Only these Host names are answered: "
+            f"{', '.join(settings.allowed_host_list)} (DRIFTGUARD_ALLOWED_HOSTS).",
             err=True,
         )
     app = create_app(embedded_workers=workers, recover_orphans=recover and workers > 0)

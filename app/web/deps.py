@@ -2,9 +2,8 @@
 
 ``SessionDep`` — a SQLAlchemy session per request (closed afterwards; the repository commits);
 ``SettingsDep`` — the app's :class:`~app.settings.Settings`; ``JobsDep`` — the
-:class:`~app.jobs.system.JobSystem`; ``CurrentUser`` — who is asking. Authentication comes in a
-later issue: replace :func:`get_current_user` (e.g. read a session cookie or bearer token and
-raise 401) and every route that takes ``CurrentUser`` is protected without other changes.
+:class:`~app.jobs.system.JobSystem`; ``CurrentUser`` — who is asking (authenticated and
+role-checked by :mod:`app.web.auth` before any route runs).
 """
 
 from __future__ import annotations
@@ -45,15 +44,20 @@ def get_jobs(request: Request) -> JobSystem:
 
 @dataclass(frozen=True)
 class User:
-    """Who is asking. ``anonymous`` until authentication exists."""
+    """Who is asking (:class:`app.services.accounts.Principal`, as the routes see it)."""
 
     name: str
-    anonymous: bool = True
+    role: str = "viewer"
+    anonymous: bool = False
 
 
-def get_current_user() -> User:
-    """Placeholder: everyone is the anonymous user (no authentication yet)."""
-    return User(name="anonymous")
+def get_current_user(request: Request) -> User:
+    """The request's authenticated principal (:mod:`app.web.auth` has checked its role);
+    anonymous only on a public route."""
+    p = getattr(request.state, "principal", None)
+    if p is None:
+        return User(name="anonymous", anonymous=True)
+    return User(name=p.name, role=p.role)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,9 @@
 FastAPI lists only 200 and a 422 ``HTTPValidationError`` it never sends here (every error body
 is RFC 9457 problem+json, :mod:`app.web.problems`). :func:`install_problem_openapi` rewrites
 the generated document once: each operation lists 422 (bad input), 500 (internal error, a
-request id), 404 where its path names a resource (``{…_id}``), 409 where it changes state
+request id), 401 and 403 (no or a too-low credential; every operation but the health check,
+which declares ``security: []``; the document's ``bearer`` scheme is an API token), 404 where
+its path names a resource (``{…_id}``), 409 where it changes state
 (POST/PUT/PATCH/DELETE: a campaign or run not in a state that allows it) and 413 where it takes
 an upload, each with the ``Problem`` schema under ``application/problem+json``.
 """
@@ -48,6 +50,9 @@ ERROR_DESCRIPTIONS = {
     "404": "Not found: the resource the path names does not exist",
     "409": "Conflict with the current state (e.g. a run that is not running, a campaign "
     "that is not done)",
+    "401": "Not authenticated: send 'Authorization: Bearer dgt_…' (driftguard token create)",
+    "403": "Authenticated, but the token's role is too low for this operation (or, from a "
+    "browser session, the CSRF token is missing)",
     "413": "Upload too large",
     "422": "Invalid input: the problem names the field, file, line and column",
     "500": "Internal error: the body carries a request id, the server log the details",
@@ -56,8 +61,14 @@ ERROR_DESCRIPTIONS = {
 _CHANGES_STATE = {"post", "put", "patch", "delete"}
 
 
+#: Operations anyone may call (app.web.auth.PUBLIC_PATHS under /api/v1).
+_PUBLIC = {"/api/v1/health"}
+
+
 def _error_codes(path: str, method: str, operation: dict) -> list[str]:
     codes = ["422", "500"]
+    if path not in _PUBLIC:
+        codes += ["401", "403"]
     if "{" in path:
         codes.append("404")
     if method in _CHANGES_STATE:
@@ -75,12 +86,23 @@ def problem_openapi(app: FastAPI) -> dict[str, Any]:
     )
     schemas = doc.setdefault("components", {}).setdefault("schemas", {})
     schemas["Problem"] = PROBLEM_SCHEMA
+    doc["components"]["securitySchemes"] = {
+        "bearer": {
+            "type": "http",
+            "scheme": "bearer",
+            "description": "An API token from `driftguard token create` (dgt_…); browser "
+            "pages use the session cookie of /login instead",
+        }
+    }
+    doc["security"] = [{"bearer": []}]
     ref = {"$ref": "#/components/schemas/Problem"}
     for path, item in doc.get("paths", {}).items():
         for method, operation in item.items():
             if not isinstance(operation, dict) or "responses" not in operation:
                 continue
             responses = operation["responses"]
+            if path in _PUBLIC:
+                operation["security"] = []  # no credential needed
             for code in _error_codes(path, method, operation):
                 responses[code] = {
                     "description": ERROR_DESCRIPTIONS[code],

@@ -369,6 +369,16 @@ class UploadOut(BaseModel):
     runs: list[RunOut]
 
 
+class MeOut(BaseModel):
+    """Who the request is authenticated as."""
+
+    name: str
+    role: Literal["viewer", "engineer", "admin"]
+    #: ``session`` (browser cookie) or ``token`` (bearer API token)
+    via: Literal["session", "token"]
+    token_id: int | None = None
+
+
 class HealthOut(BaseModel):
     status: Literal["ok"] = "ok"
     version: str

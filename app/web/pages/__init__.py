@@ -13,17 +13,18 @@ from fastapi import APIRouter
 
 def pages_router() -> APIRouter:
     """A fresh router with every HTML page (built per app, nothing shared)."""
-    from app.web.pages import campaigns, devices, mismatch, models, runs
+    from app.web.pages import account, campaigns, devices, mismatch, models, runs
 
     router = APIRouter(include_in_schema=False)
-    for module in (campaigns, runs, models, devices, mismatch):
+    for module in (account, campaigns, runs, models, devices, mismatch):
         router.include_router(module.router)
     return router
 
 
-def install_pages(app) -> None:
-    """Include the pages on ``app`` and register the template filters they use."""
+def install_pages(app, dependencies=()) -> None:
+    """Include the pages on ``app`` (with ``dependencies``, e.g. the CSRF check) and register
+    the template filters and globals they use."""
     from app.web.pages.common import install_filters
 
     install_filters(app.state.templates)
-    app.include_router(pages_router())
+    app.include_router(pages_router(), dependencies=list(dependencies))

@@ -21,6 +21,7 @@ from app import __version__
 from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION, LIMIT_TABLE, BodyRegion
 from app.analysis.validity import verdict_label
 from app.storage.errors import NotFoundError
+from app.web.auth import install_template_globals
 
 #: Rows per page of the HTML lists.
 PAGE_SIZE = 20
@@ -183,3 +184,4 @@ def install_filters(templates: Jinja2Templates) -> None:
         verdict_label=verdict_label,
         limit_table=LIMIT_TABLE,
     )
+    install_template_globals(env)

@@ -1,0 +1,253 @@
+"""Who may do what: authentication, the role each request needs, and CSRF protection.
+
+- **Authentication** (:class:`AuthMiddleware`, inside Starlette's signed-cookie
+  ``SessionMiddleware``): a ``Authorization: Bearer dgt_…`` API token, or a browser session
+  cookie (HTTP-only, ``SameSite=Lax``, signed with :func:`app.settings.session_secret`,
+  holding the user id, the user's session version and a CSRF token). The principal is put in
+  ``request.state.principal``. Without one: ``/api/…`` and ``/openapi.json`` answer 401
+  problem+json (``WWW-Authenticate: Bearer``), pages redirect to ``/login``. Public: the login
+  page, ``/api/v1/health``, static files and the vendored plotly.js.
+- **Authorisation** (:func:`required_role`): reading needs ``viewer``; every state change
+  needs ``engineer``, except registering devices (and what is under ``/api/v1/users``,
+  ``/api/v1/tokens``) which needs ``admin``; signing out and changing one's own password need
+  only a session. A role too low → 403 problem+json.
+- **CSRF** (:func:`csrf_protect`, a dependency of every router): a state-changing request that
+  is not bearer-authenticated must carry the session's token in ``X-CSRF-Token`` (htmx sends
+  it from ``hx-headers`` on ``<body>``) or the form field ``csrf_token`` (every form has it);
+  compared in constant time. Bearer requests need none: a browser never attaches them by
+  itself. The same-origin check on writes (:mod:`app.web.security`) stays in front.
+"""
+
+from __future__ import annotations
+
+import hmac
+import secrets
+import time
+from collections import deque
+from urllib.parse import quote
+
+from fastapi import Request
+from starlette.concurrency import run_in_threadpool
+from starlette.responses import RedirectResponse
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from app.services.accounts import Principal, session_principal, verify_token
+from app.web.problems import ApiProblem, problem_response
+
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+PUBLIC_PATHS = frozenset({"/login", "/api/v1/health"})
+PUBLIC_PREFIXES = ("/static/", "/vendor/", "/static-offline-docs/")
+#: Paths answered 401 (not redirected to the login page) without a principal.
+API_PREFIXES = ("/api/", "/openapi.json")
+#: Changes that need ``admin``: (method or "*", exact path or prefix ending in "/").
+ADMIN_WRITES: tuple[tuple[str, str], ...] = (
+    ("POST", "/api/v1/devices"),
+    ("*", "/api/v1/users/"),
+    ("*", "/api/v1/tokens/"),
+)
+#: Changes any signed-in user may make to their own session.
+SELF_SERVICE = frozenset({"/logout", "/account/password"})
+PASSWORD_PAGE = "/account/password"
+CSRF_HEADER = "x-csrf-token"
+CSRF_FIELD = "csrf_token"
+SESSION_COOKIE = "driftguard_session"
+
+
+def required_role(method: str, path: str) -> str | None:
+    """The least role a request needs; None for a public one."""
+    if path in PUBLIC_PATHS or path.startswith(PUBLIC_PREFIXES):
+        return None
+    if method in SAFE_METHODS or path in SELF_SERVICE:
+        return "viewer"
+    for m, p in ADMIN_WRITES:
+        if m in ("*", method) and (path == p or (p.endswith("/") and path.startswith(p))):
+            return "admin"
+        if m == "*" and path == p.rstrip("/"):
+            return "admin"
+    return "engineer"
+
+
+def _bearer(scope: Scope) -> str | None:
+    for k, v in scope.get("headers", []):
+        if k == b"authorization":
+            text = v.decode("latin-1")
+            scheme, _, cred = text.partition(" ")
+            return cred.strip() if scheme.lower() == "bearer" else ""
+    return None
+
+
+class AuthMiddleware:
+    """Authenticate each HTTP request and enforce :func:`required_role` (pure ASGI)."""
+
+    def __init__(self, app: ASGIApp, session_factory) -> None:
+        self.app = app
+        self.session_factory = session_factory
+
+    def _from_token(self, token: str) -> Principal | None:
+        with self.session_factory() as s:
+            return verify_token(s, token)
+
+    def _from_session(self, uid: int, ver: int) -> Principal | None:
+        with self.session_factory() as s:
+            return session_principal(s, uid, ver)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path, method = scope.get("path", ""), scope.get("method", "GET")
+        need = required_role(method, path)
+        principal: Principal | None = None
+        bad_token = False
+        token = _bearer(scope)
+        if token is not None:
+            principal = await run_in_threadpool(self._from_token, token) if token else None
+            bad_token = principal is None
+        else:
+            sess = scope.get("session") or {}
+            uid, ver = sess.get("uid"), sess.get("ver")
+            if isinstance(uid, int) and isinstance(ver, int):
+                principal = await run_in_threadpool(self._from_session, uid, ver)
+                if principal is None:
+                    sess.pop("uid", None)  # a disabled user or an old password: sign in again
+                    sess.pop("ver", None)
+        scope.setdefault("state", {})["principal"] = principal
+        if need is None:
+            await self.app(scope, receive, send)
+            return
+        request = Request(scope)
+        if principal is None:
+            if path.startswith(API_PREFIXES) or method not in SAFE_METHODS or bad_token:
+                detail = (
+                    "header.authorization: the bearer token is not valid (unknown, expired, "
+                    "revoked or its user disabled)"
+                    if bad_token
+                    else "sign in, or send an API token as 'Authorization: Bearer dgt_…'"
+                )
+                response = problem_response(
+                    request, 401, "unauthenticated", "Authentication required", detail
+                )
+                response.headers["WWW-Authenticate"] = "Bearer"
+            else:
+                query = scope.get("query_string", b"").decode("latin-1")
+                target = path + (f"?{query}" if query else "")
+                response = RedirectResponse(f"/login?next={quote(target, safe='')}", 303)
+            await response(scope, receive, send)
+            return
+        if principal.password_expired and path not in SELF_SERVICE:
+            if method in SAFE_METHODS and not path.startswith(API_PREFIXES):
+                response = RedirectResponse(PASSWORD_PAGE, 303)
+            else:
+                response = problem_response(
+                    request,
+                    403,
+                    "password-expired",
+                    "Password change required",
+                    f"user {principal.name!r}: set a new password at {PASSWORD_PAGE} first",
+                )
+            await response(scope, receive, send)
+            return
+        if not principal.allows(need):
+            response = problem_response(
+                request,
+                403,
+                "forbidden",
+                "Not allowed for this role",
+                f"{method} {path} needs the role {need!r}; {principal.name!r} acts as "
+                f"{principal.role!r}",
+            )
+            await response(scope, receive, send)
+            return
+        await self.app(scope, receive, send)
+
+
+def csrf_token(request: Request) -> str:
+    """The session's CSRF token (made on first use)."""
+    sess = request.session
+    tok = sess.get("csrf")
+    if not isinstance(tok, str) or len(tok) < 20:
+        tok = sess["csrf"] = secrets.token_urlsafe(32)
+    return tok
+
+
+def principal_of(request: Request) -> Principal | None:
+    return getattr(request.state, "principal", None)
+
+
+async def csrf_protect(request: Request) -> None:
+    """Refuse (403) a state-changing request without the session's CSRF token, unless it
+    carries a bearer token (see the module docstring)."""
+    if request.method in SAFE_METHODS:
+        return
+    p = principal_of(request)
+    if p is not None and p.via == "token":
+        return
+    expected = request.session.get("csrf")
+    sent = request.headers.get(CSRF_HEADER)
+    if sent is None:
+        ctype = request.headers.get("content-type", "")
+        if ctype.startswith(("application/x-www-form-urlencoded", "multipart/form-data")):
+            value = (await request.form()).get(CSRF_FIELD)
+            sent = value if isinstance(value, str) else None
+    if not (isinstance(expected, str) and sent and hmac.compare_digest(sent, expected)):
+        raise ApiProblem(
+            403,
+            "csrf",
+            "CSRF token missing or wrong",
+            f"header.{CSRF_HEADER} or form.{CSRF_FIELD}: a {request.method} from a browser "
+            "session must carry the token of its page (reload the page and try again); API "
+            "clients send a bearer token instead",
+        )
+
+
+class LoginThrottle:
+    """At most ``limit`` failed sign-ins per client address per ``window_s`` seconds."""
+
+    def __init__(self, limit: int = 10, window_s: float = 300.0) -> None:
+        self.limit, self.window_s = limit, window_s
+        self._fails: dict[str, deque[float]] = {}
+
+    def blocked(self, client: str, now: float | None = None) -> bool:
+        now = time.monotonic() if now is None else now
+        q = self._fails.get(client)
+        while q and now - q[0] > self.window_s:
+            q.popleft()
+        return bool(q) and len(q) >= self.limit
+
+    def failed(self, client: str, now: float | None = None) -> None:
+        now = time.monotonic() if now is None else now
+        if len(self._fails) > 10_000:
+            self._fails.clear()  # bounded memory under a spray of addresses
+        self._fails.setdefault(client, deque()).append(now)
+
+    def succeeded(self, client: str) -> None:
+        self._fails.pop(client, None)
+
+
+def safe_next(target: str | None) -> str:
+    """A local path to go to after signing in (never another site)."""
+    if not target or not target.startswith("/") or target.startswith("//") or "\\" in target:
+        return "/"
+    return target
+
+
+def install_template_globals(env) -> None:
+    """``csrf_field()`` (the hidden form input), ``csrf_value()`` and ``signed_in()`` (the
+    principal or None) for the page templates."""
+    from jinja2 import pass_context
+    from markupsafe import Markup, escape
+
+    @pass_context
+    def csrf_value(ctx) -> str:
+        return csrf_token(ctx["request"])
+
+    @pass_context
+    def csrf_field(ctx) -> Markup:
+        value = escape(csrf_token(ctx["request"]))
+        return Markup(f'<input type="hidden" name="{CSRF_FIELD}" value="{value}">')
+
+    @pass_context
+    def signed_in(ctx) -> Principal | None:
+        return principal_of(ctx["request"])
+
+    env.globals.update(csrf_field=csrf_field, csrf_value=csrf_value, signed_in=signed_in)
