@@ -231,10 +231,24 @@ def import_bundle(
             campaign, runs = import_bundles(
                 session, bundles, source_file=path.name, campaign_id=campaign_id, name=path.stem
             )
+            _audit_cli(
+                session,
+                "cli.import",
+                f"campaign:{campaign.id}",
+                {"file": path.name, "runs": [r.id for r in runs]},
+            )
     except (BundleError, PlanError) as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from exc
     typer.echo(f"campaign {campaign.id}: runs {', '.join(str(r.id) for r in runs)}")
+
+
+def _audit_cli(session, action: str, subject: str, detail: dict | None = None) -> None:
+    """An audit entry for a command run on this machine (actor ``cli:<login name>``)."""
+    from .storage import audit
+
+    audit.append(session, audit.cli_actor(), action, subject, "cli", detail or {})
+    session.commit()
 
 
 @contextmanager
@@ -264,6 +278,9 @@ def _mount_subcommands() -> None:
     register_accounts(app)
     app.command("mismatch")(mismatch_command)
     app.add_typer(bench_app, name="bench")
+    from .verify_cli import verify_command
+
+    app.command("verify")(verify_command)
 
 
 _mount_subcommands()

@@ -69,6 +69,13 @@ def _pdf(client: TestClient, url: str) -> tuple[pypdf.PdfReader, str, dict]:
     return reader, text, dict(r.headers) | {"_bytes": r.content}
 
 
+def _chain_head(client: TestClient) -> str:
+    from sqlalchemy import text as sql
+
+    with client.app.state.runtime.session_factory() as s:
+        return s.execute(sql("SELECT sha256 FROM audit_log ORDER BY id DESC LIMIT 1")).scalar_one()
+
+
 def _n(value: float, digits: int) -> str:
     """A number as the report prints it (typographic minus)."""
     return f"{value:.{digits}f}".replace("-", "−")
@@ -224,6 +231,7 @@ def test_run_pdf_has_its_numbers_and_hashes_only(client: TestClient) -> None:
     c = _campaign(client, PAPER_MINI)
     runs = _runs(client, c["id"])
     run = next(r for r in runs if r["compensation"] and r["drift_ma_s"] == 60.0)
+    head = _chain_head(client)  # the PDF's own download is audited after it is made
     reader, text, headers = _pdf(client, f"/api/v1/runs/{run['id']}/report.pdf")
     assert re.fullmatch(rf"DG-R{run['id']:05d}-[0-9A-F]{{8}}", headers["x-document-id"])
     for heading in CAMPAIGN_SECTIONS:
@@ -250,6 +258,23 @@ def test_run_pdf_has_its_numbers_and_hashes_only(client: TestClient) -> None:
     assert "see the report of campaign" in flat
     images = [im for page in reader.pages for im in _image_xobjects(page)]
     assert not images
+    # the run's seal and the audit chain head are printed; a tampered run is flagged first
+    from sqlalchemy import text as sql
+
+    sf = client.app.state.runtime.session_factory
+    with sf() as s:
+        seal = s.execute(sql("SELECT evidence_sha256 FROM runs WHERE id = :i"), {"i": run["id"]})
+        seal = seal.scalar_one()
+    assert seal and seal in flat and head in flat and "Audit entries" in flat
+    assert "EVIDENCE CHECK FAILED" not in flat
+    with sf() as s:
+        s.execute(
+            sql("UPDATE runs SET stop_time_s = stop_time_s + 1 WHERE id = :i"), {"i": run["id"]}
+        )
+        s.commit()
+    reader, text, _ = _pdf(client, f"/api/v1/runs/{run['id']}/report.pdf")
+    first = reader.pages[0].extract_text().replace("\n", " ")
+    assert "EVIDENCE CHECK FAILED" in first and f"run {run['id']}" in first
 
 
 def test_unconfirmed_limits_flagged_and_missing_analyses_explained(client: TestClient) -> None:

@@ -160,6 +160,32 @@ class SeriesHash:
 
 
 @dataclass(frozen=True)
+class AuditLine:
+    """One audit entry printed in a report (app.storage.audit)."""
+
+    id: int
+    at: float
+    actor: str
+    action: str
+    subject: str
+    source: str
+    sha256: str
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """The seals of what a report covers and the audit entries about it, at print time."""
+
+    campaign_seal: str | None
+    run_seals: tuple[tuple[int, str | None], ...]
+    chain_head: str | None
+    chain_length: int
+    entries: tuple[AuditLine, ...] = ()
+    #: runs whose content or seal no longer matches (printed on the first page)
+    problems: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class MismatchInfo:
     """A stored sim-vs-real mismatch analysis (:mod:`app.jobs.mismatch`) shown in the report.
 
@@ -215,6 +241,7 @@ class ReportData:
     run_id: int | None = None
     attachments: dict[str, bytes] = field(default_factory=dict)
     mismatch: MismatchInfo | None = None
+    evidence: Evidence | None = None
 
     @property
     def subject(self) -> str:

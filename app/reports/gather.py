@@ -41,8 +41,10 @@ from app.jobs import mismatch as mj
 from app.jobs.recordings import load_recording
 from app.nn.artefact import ModelArtefactError, load_model
 from app.reports.data import (
+    AuditLine,
     CalibrationInfo,
     DeviceInfo,
+    Evidence,
     MismatchInfo,
     ModelCard,
     Protocol,
@@ -424,6 +426,40 @@ def integrity_of(session: Session, runs: Sequence[Run]) -> tuple[SeriesHash, ...
     return tuple(out)
 
 
+def evidence_of(session: Session, campaign_id: int, runs: Sequence[Run]) -> Evidence:
+    """The seals of the campaign and ``runs`` and the newest audit entries about them."""
+    from app.storage import audit
+    from app.storage.evidence import campaign_seal, run_seals, verify_runs
+
+    ids = [r.id for r in runs]
+    seals = run_seals(session, ids)
+    subjects = [f"campaign:{campaign_id}", *(f"run:{i}" for i in ids)]
+    subjects += [
+        f"/api/v1/campaigns/{campaign_id}{tail}" for tail in ("", "/queue", "/cancel", "/requeue")
+    ]
+    subjects += [f"/campaigns/{campaign_id}{tail}" for tail in ("/cancel", "/requeue")]
+    entries = audit.entries_for(session, subjects, limit=40)
+    head = audit.head(session)
+    return Evidence(
+        problems=tuple(verify_runs(session, ids)),
+        campaign_seal=campaign_seal(session, campaign_id),
+        run_seals=tuple((i, seals.get(i)) for i in ids),
+        chain_head=head.sha256 if head else None,
+        chain_length=head.id if head else 0,
+        entries=tuple(
+            AuditLine(e.id, e.at, e.actor, e.action, e.subject, e.source, e.sha256) for e in entries
+        ),
+    )
+
+
+def _evidence_notices(ev: Evidence) -> tuple[str, ...]:
+    return tuple(
+        f"EVIDENCE CHECK FAILED: {p}. What this report shows for it may have been altered; "
+        "run 'driftguard verify'."
+        for p in ev.problems
+    )
+
+
 def _notices(
     region: BodyRegion,
     runs: Sequence[Run],
@@ -615,6 +651,7 @@ def campaign_report_data(
         | _mismatch_payload(mismatch)
     )
     digest = hashlib.sha256(blob).hexdigest()
+    ev = evidence_of(session, campaign.id, runs)
     return ReportData(
         kind="campaign",
         document_id=f"DG-C{campaign.id:05d}-{digest[:8].upper()}",
@@ -640,9 +677,10 @@ def campaign_report_data(
         model=model,
         model_note=model_note,
         integrity=integrity,
-        notices=_notices(region, runs, model, superseded),
+        notices=(*_notices(region, runs, model, superseded), *_evidence_notices(ev)),
         attachments={RESULTS_ATTACHMENT: blob},
         mismatch=mismatch,
+        evidence=ev,
     )
 
 
@@ -680,6 +718,7 @@ def run_report_data(
         | _mismatch_payload(mismatch)
     )
     digest = hashlib.sha256(blob).hexdigest()
+    ev = evidence_of(session, campaign.id, runs)
     return ReportData(
         kind="run",
         document_id=f"DG-R{run.id:05d}-{digest[:8].upper()}",
@@ -706,8 +745,9 @@ def run_report_data(
         model=model,
         model_note=model_note,
         integrity=integrity,
-        notices=_notices(region, runs, model, 0),
+        notices=(*_notices(region, runs, model, 0), *_evidence_notices(ev)),
         run_id=run.id,
         attachments={RESULTS_ATTACHMENT: blob},
         mismatch=mismatch,
+        evidence=ev,
     )

@@ -1569,6 +1569,53 @@ def _mismatch(pdf: _Doc) -> None:
         )
 
 
+def _evidence(pdf: _Doc, ev) -> None:
+    """Seals of the campaign and its runs, the audit chain head and the entries about them."""
+    pdf.para(
+        "Seals: SHA-256 over each finished run's conditions, results, verdict and channel "
+        "hashes, and over the campaign's run seals, each also recorded in the append-only "
+        "audit log (a hash chain). 'driftguard verify' recomputes every seal and the chain; "
+        "keep the chain head below to detect a rewrite of the whole log.",
+        size=8,
+    )
+    if ev.problems:
+        pdf.box("\n".join(ev.problems), title="Evidence check failed", fill=(0xFD, 0xE8, 0xE8))
+    pdf.kv(
+        [
+            ("Campaign seal", ev.campaign_seal or "not sealed (not finished)"),
+            (
+                "Audit chain head",
+                f"entry {ev.chain_length}: {ev.chain_head}" if ev.chain_head else "empty",
+            ),
+        ]
+    )
+    seals = [[str(i), s or "not sealed"] for i, s in ev.run_seals]
+    if seals:
+        pdf.grid(
+            ["Run", "Seal (SHA-256, hex)"],
+            seals,
+            (12, 100),
+            align=("RIGHT", "LEFT"),
+            size=6.0,
+            mono_cols=(1,),
+            font_size_mono=5.9,
+            padding=(0.35, 0.9),
+        )
+    if ev.entries:
+        pdf.subsection("Audit entries (newest first)")
+        pdf.grid(
+            ["#", "Time (UTC)", "Who", "Action", "Subject", "From"],
+            [
+                [str(e.id), utc(e.at), e.actor, e.action, e.subject, e.source or DASH]
+                for e in ev.entries
+            ],
+            (10, 30, 28, 28, 58, 24),
+            align=("RIGHT", "LEFT", "LEFT", "LEFT", "LEFT", "LEFT"),
+            size=6.0,
+            padding=(0.35, 0.9),
+        )
+
+
 def _integrity(pdf: _Doc) -> None:
     d = pdf.data
     pdf.section(pdf.sections[-2])
@@ -1593,6 +1640,8 @@ def _integrity(pdf: _Doc) -> None:
             ]
         )
         last = s.run_id
+    if d.evidence is not None:
+        _evidence(pdf, d.evidence)
     if rows:
         pdf.grid(
             ["Run", "Channel", "dtype", "n", "Hz", "Units", "SHA-256 (hex)"],

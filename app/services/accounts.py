@@ -28,6 +28,7 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.storage import audit
 from app.storage.models import ROLES, ApiTokenRow, UserRow
 
 #: Token lifetime when none is given, s (90 days); the longest allowed (2 years).
@@ -146,6 +147,9 @@ def ensure_admin(session: Session, password: str | None = None) -> str | None:
     if count_users(session) > 0:
         return None
     _, generated = create_user(session, "admin", "admin", password)
+    detail = {"role": "admin", "first_start": True, "one_time_password": generated is not None}
+    audit.append(session, "system", "user.added", "user:admin", "serve", detail)
+    session.commit()
     return generated
 
 

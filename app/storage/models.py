@@ -95,6 +95,8 @@ class CalibrationRow(Base):
     source: Mapped[str] = mapped_column(Text, default="")
     raw_data: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     created_at: Mapped[float] = mapped_column(Double, default=_now_s)
+    #: Hex SHA-256 of the calibration's values (:func:`app.storage.evidence.calibration_sha256`).
+    sha256: Mapped[str | None] = mapped_column(String(64))
 
 
 class VelocityModelRow(Base):
@@ -142,6 +144,9 @@ class CampaignRow(Base):
     )
     created_at: Mapped[float] = mapped_column(Double, default=_now_s)
     updated_at: Mapped[float] = mapped_column(Double, default=_now_s, onupdate=_now_s)
+    #: Hex SHA-256 over its runs' seals when it last finished
+    #: (:func:`app.storage.evidence.campaign_sha256`).
+    evidence_sha256: Mapped[str | None] = mapped_column(String(64))
 
 
 class RunRow(Base):
@@ -178,6 +183,9 @@ class RunRow(Base):
     finished_at: Mapped[float | None] = mapped_column(Double)
     physical: Mapped[bool] = mapped_column(Boolean, default=False)
     device_cell_id: Mapped[str | None] = mapped_column(Text)
+    #: Hex SHA-256 sealing a finished run (:func:`app.storage.evidence.run_sha256`); NULL
+    #: while it runs (or for a run finished before seals existed).
+    evidence_sha256: Mapped[str | None] = mapped_column(String(64))
 
 
 class SeriesRow(Base):
@@ -255,3 +263,25 @@ class ApiTokenRow(Base):
     revoked_at: Mapped[float | None] = mapped_column(Double)
     last_used_at: Mapped[float | None] = mapped_column(Double)
 
+
+class AuditRow(Base):
+    """One entry of the append-only audit log (:mod:`app.storage.audit`): a hash chain."""
+
+    __tablename__ = "audit_log"
+    __table_args__ = (UniqueConstraint("prev_sha256"),)
+
+    #: Set by the appender (it is part of the hashed entry), not by the database.
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    #: Unix seconds.
+    at: Mapped[float] = mapped_column(Double)
+    #: User name, or "system" (worker, recovery), or "cli:<os user>".
+    actor: Mapped[str] = mapped_column(String(200))
+    #: e.g. "run.done", "login", "http.POST", "calibration.created".
+    action: Mapped[str] = mapped_column(String(100), index=True)
+    #: e.g. "run:12", a request path.
+    subject: Mapped[str] = mapped_column(String(500), default="")
+    #: Client address, "worker" or "cli".
+    source: Mapped[str] = mapped_column(String(200), default="")
+    detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    prev_sha256: Mapped[str] = mapped_column(String(64))
+    sha256: Mapped[str] = mapped_column(String(64))

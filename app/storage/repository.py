@@ -24,13 +24,14 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.core.calibration import check_plausible_slopes
-from app.storage import series_codec
+from app.storage import audit, series_codec
 from app.storage.errors import (
     IllegalTransitionError,
     NotFoundError,
     SeriesIntegrityError,
     StorageError,
 )
+from app.storage.evidence import calibration_sha256, seal_campaign, seal_run
 from app.storage.models import (
     DEVICE_KINDS,
     RUN_STATUSES,
@@ -381,6 +382,9 @@ def create_calibration(
         )
         session.add(row)
         session.flush()
+        row.sha256 = calibration_sha256(row)
+        detail = {"sha256": row.sha256, "device_id": device_id, "name": name}
+        audit.append(session, "system", "calibration.created", f"calibration:{row.id}", "", detail)
         return calibration_record(row)
 
     return _write(session, work)
@@ -436,6 +440,8 @@ def create_velocity_model(
             _get_row(session, CampaignRow, training_campaign_id, "campaign")
         session.add(row)
         session.flush()
+        detail = {"sha256": row.sha256, "name": name, "training_campaign_id": training_campaign_id}
+        audit.append(session, "system", "model.created", f"model:{row.id}", "", detail)
         return velocity_model_record(row)
 
     return _write(session, work)
@@ -708,9 +714,20 @@ def transition_run(
             )
         row = _get_row(session, RunRow, run_id, "run")
         session.refresh(row)
+        if new_status in TERMINAL_STATUSES:
+            _seal_and_log(session, row, f"run.{new_status}")
         return run_record(row)
 
     return _write(session, work)
+
+
+def _seal_and_log(session: Session, row: RunRow, action: str, **detail: Any) -> str:
+    """Seal a finished run and record the seal in the audit log (the caller's transaction)."""
+    sha = seal_run(session, row)
+    entry = {"sha256": sha, "campaign_id": row.campaign_id, "status": row.status, **detail}
+    audit.append(session, "system", action, f"run:{row.id}", "", entry)
+    session.flush()
+    return sha
 
 
 def start_run(session: Session, run_id: int, *, device_cell_id: str | None = None) -> Run:
@@ -758,6 +775,9 @@ def reassess_run_verdicts(
             old = (row.verdict or {}).get("label")
             row.verdict = dict(verdict)
             row.log = (row.log or "") + f"{note}: verdict {old} -> {verdict.get('label')}\n"
+            _seal_and_log(
+                session, row, "run.reassessed", previous_sha256=row.evidence_sha256, note=note
+            )
             changed += 1
         return changed
 
@@ -938,6 +958,17 @@ def list_series(session: Session, run_id: int) -> list[SeriesInfo]:
 # --- additions for the job queue and the web service (issue 4) ------------------------------
 
 
+#: Campaign statuses at which it is sealed (again after a re-queue finishes).
+CAMPAIGN_FINAL_STATUSES = frozenset({"done", "failed", "cancelled"})
+
+
+def _seal_campaign_and_log(session: Session, row: CampaignRow, action: str) -> str:
+    sha = seal_campaign(session, row)
+    audit.append(session, "system", action, f"campaign:{row.id}", "", {"sha256": sha})
+    session.flush()
+    return sha
+
+
 def set_campaign_status_if(
     session: Session, campaign_id: int, expected: Iterable[str], new_status: str
 ) -> Campaign | None:
@@ -958,6 +989,8 @@ def set_campaign_status_if(
             return None
         row = _get_row(session, CampaignRow, campaign_id, "campaign")
         session.refresh(row)
+        if new_status in CAMPAIGN_FINAL_STATUSES:
+            _seal_campaign_and_log(session, row, f"campaign.{new_status}")
         return campaign_record(row)
 
     return _write(session, work)
@@ -1038,6 +1071,11 @@ def import_recorded_runs(
                 [_series_row(row.id, name, data, time_cache) for name, data in channels.items()]
             )
         session.flush()
+        for row in rows:
+            _seal_and_log(session, row, "run.imported")
+        _seal_campaign_and_log(
+            session, _get_row(session, CampaignRow, campaign_id, "campaign"), "campaign.imported"
+        )
         return [run_record(r) for r in rows]
 
     try:

@@ -38,6 +38,13 @@ def _accounts() -> Iterator[object]:
         engine.dispose()
 
 
+def _audit(session, action: str, subject: str, detail: dict | None = None) -> None:
+    from app.storage import audit
+
+    audit.append(session, audit.cli_actor(), action, subject, "cli", detail or {})
+    session.commit()
+
+
 def _read_password(from_stdin: bool) -> str | None:
     if not from_stdin:
         return None
@@ -60,6 +67,7 @@ def user_add(
 
     with _accounts() as s:
         row, generated = create_user(s, name, role, _read_password(password_stdin))
+        _audit(s, "user.added", f"user:{name}", {"role": role})
         typer.echo(f"user {row.id} {row.name}: role {row.role}")
         if generated:
             typer.echo(f"one-time password (shown once, change at first sign-in): {generated}")
@@ -85,6 +93,7 @@ def user_disable(name: Annotated[str, typer.Argument(help="User name.")]) -> Non
 
     with _accounts() as s:
         set_disabled(s, name, True)
+        _audit(s, "user.disabled", f"user:{name}")
         typer.echo(f"user {name}: disabled")
 
 
@@ -95,6 +104,7 @@ def user_enable(name: Annotated[str, typer.Argument(help="User name.")]) -> None
 
     with _accounts() as s:
         set_disabled(s, name, False)
+        _audit(s, "user.enabled", f"user:{name}")
         typer.echo(f"user {name}: enabled")
 
 
@@ -105,6 +115,7 @@ def user_reset_password(name: Annotated[str, typer.Argument(help="User name.")])
 
     with _accounts() as s:
         pw = reset_password(s, name)
+        _audit(s, "user.password_reset", f"user:{name}")
         typer.echo(f"one-time password for {name} (shown once): {pw}")
 
 
@@ -122,6 +133,7 @@ def token_create(
 
     with _accounts() as s:
         row, token = create_token(s, user, role, parse_lifetime(expires), name=name)
+        _audit(s, "token.created", f"token:{row.id}", {"user": user, "role": role})
         until = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(row.expires_at))
         typer.echo(f"token {row.id} for {user}: role {row.role}, expires {until}")
         typer.echo(f"token: {token}")
@@ -134,6 +146,7 @@ def token_revoke(token_id: Annotated[int, typer.Argument(help="Token id.", min=1
 
     with _accounts() as s:
         revoke_token(s, token_id)
+        _audit(s, "token.revoked", f"token:{token_id}")
         typer.echo(f"token {token_id}: revoked")
 
 

@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import hmac
+import logging
 import secrets
 import time
 from collections import deque
@@ -32,6 +33,7 @@ from starlette.responses import RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from app.services.accounts import Principal, session_principal, verify_token
+from app.storage import audit
 from app.web.problems import ApiProblem, problem_response
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
@@ -39,32 +41,48 @@ PUBLIC_PATHS = frozenset({"/login", "/api/v1/health"})
 PUBLIC_PREFIXES = ("/static/", "/vendor/", "/static-offline-docs/")
 #: Paths answered 401 (not redirected to the login page) without a principal.
 API_PREFIXES = ("/api/", "/openapi.json")
-#: Changes that need ``admin``: (method or "*", exact path or prefix ending in "/").
+#: Requests that need ``admin``: (method or "*", exact path or prefix ending in "/").
 ADMIN_WRITES: tuple[tuple[str, str], ...] = (
     ("POST", "/api/v1/devices"),
     ("*", "/api/v1/users/"),
     ("*", "/api/v1/tokens/"),
+    ("*", "/api/v1/audit/"),
+    ("*", "/api/v1/audit.csv"),
 )
+#: Reads that are recorded in the audit log as exports (reports, bundles, CSV downloads).
+EXPORT_SUFFIXES = (".pdf", ".zip", ".csv")
 #: Changes any signed-in user may make to their own session.
 SELF_SERVICE = frozenset({"/logout", "/account/password"})
 PASSWORD_PAGE = "/account/password"
 CSRF_HEADER = "x-csrf-token"
 CSRF_FIELD = "csrf_token"
 SESSION_COOKIE = "driftguard_session"
+log = logging.getLogger(__name__)
 
 
 def required_role(method: str, path: str) -> str | None:
     """The least role a request needs; None for a public one."""
     if path in PUBLIC_PATHS or path.startswith(PUBLIC_PREFIXES):
         return None
-    if method in SAFE_METHODS or path in SELF_SERVICE:
-        return "viewer"
     for m, p in ADMIN_WRITES:
         if m in ("*", method) and (path == p or (p.endswith("/") and path.startswith(p))):
             return "admin"
         if m == "*" and path == p.rstrip("/"):
             return "admin"
+    if method in SAFE_METHODS or path in SELF_SERVICE:
+        return "viewer"
     return "engineer"
+
+
+def audited(method: str, path: str) -> bool:
+    """Whether a request by a signed-in user goes into the audit log: every state change and
+    every export."""
+    return method not in SAFE_METHODS or path.endswith(EXPORT_SUFFIXES)
+
+
+def client_address(scope: Scope) -> str:
+    client = scope.get("client")
+    return str(client[0]) if client else ""
 
 
 def _bearer(scope: Scope) -> str | None:
@@ -90,6 +108,23 @@ class AuthMiddleware:
     def _from_session(self, uid: int, ver: int) -> Principal | None:
         with self.session_factory() as s:
             return session_principal(s, uid, ver)
+
+    def _audit(self, p: Principal, scope: Scope, status: int) -> None:
+        method, path = scope.get("method", ""), scope.get("path", "")
+        detail = {"status": status, "via": p.via}
+        if p.token_id is not None:
+            detail["token_id"] = p.token_id
+        row = audit.record(
+            self.session_factory, p.name, f"http.{method}", path, client_address(scope), detail
+        )
+        if row is None:
+            log.error("audit: could not record %s %s by %s", method, path, p.name)
+
+    async def _respond(self, p: Principal, response, scope, receive, send) -> None:
+        """Send a refusal to a signed-in user, recorded when the request was a change."""
+        await response(scope, receive, send)
+        if audited(scope.get("method", ""), scope.get("path", "")):
+            await run_in_threadpool(self._audit, p, scope, response.status_code)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -145,7 +180,7 @@ class AuthMiddleware:
                     "Password change required",
                     f"user {principal.name!r}: set a new password at {PASSWORD_PAGE} first",
                 )
-            await response(scope, receive, send)
+            await self._respond(principal, response, scope, receive, send)
             return
         if not principal.allows(need):
             response = problem_response(
@@ -156,9 +191,22 @@ class AuthMiddleware:
                 f"{method} {path} needs the role {need!r}; {principal.name!r} acts as "
                 f"{principal.role!r}",
             )
-            await response(scope, receive, send)
+            await self._respond(principal, response, scope, receive, send)
             return
-        await self.app(scope, receive, send)
+        if not audited(method, path):
+            await self.app(scope, receive, send)
+            return
+        status = {"code": 500}
+
+        async def send_status(message) -> None:
+            if message["type"] == "http.response.start":
+                status["code"] = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_status)
+        finally:
+            await run_in_threadpool(self._audit, principal, scope, status["code"])
 
 
 def csrf_token(request: Request) -> str:

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Form, Request
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app.services.accounts import AccountError, authenticate, set_password
+from app.storage import audit
 from app.web.auth import PASSWORD_PAGE, csrf_token, principal_of, safe_next
 from app.web.deps import SessionDep
 from app.web.pages.common import PageRoute, render, see_other
@@ -45,6 +46,10 @@ def login(
             status_code=429,
         )
     user = authenticate(session, username, password)
+    sf = request.app.state.runtime.session_factory
+    audit.record(
+        sf, username[:64], "login" if user else "login.failed", f"user:{username[:64]}", who
+    )
     if user is None:
         throttle.failed(who)
         return render(

@@ -8,6 +8,7 @@ from fastapi import APIRouter
 def api_router() -> APIRouter:
     """A fresh router with every API route (built per app, nothing shared)."""
     from app.web.routes import (
+        audit,
         bundles,
         campaigns,
         devices,
@@ -20,6 +21,17 @@ def api_router() -> APIRouter:
     )
 
     router = APIRouter(prefix="/api/v1")
-    for module in (meta, campaigns, runs, series, bundles, models, devices, reports, mismatch):
+    for module in (
+        meta,
+        campaigns,
+        runs,
+        series,
+        bundles,
+        models,
+        devices,
+        reports,
+        mismatch,
+        audit,
+    ):
         router.include_router(module.router)
     return router
