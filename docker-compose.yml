@@ -1,9 +1,13 @@
 # DriftGuard multi-machine layout: web + 2 queue workers sharing PostgreSQL and Redis, and the
 # fake UR controller (devices issue). Docker does not run on the development machines: this
 # file is checked by tests/test_compose.py.
+#
+# Secrets come from the environment (or an .env file beside this one) and compose refuses to
+# start without them: DRIFTGUARD_PG_PASSWORD, DRIFTGUARD_REDIS_PASSWORD. Only the web port is
+# published; PostgreSQL, Redis and the fake controller stay on the compose network.
 x-driftguard-env: &driftguard-env
-  DRIFTGUARD_DATABASE_URL: postgresql+psycopg://driftguard:driftguard@postgres:5432/driftguard
-  DRIFTGUARD_QUEUE_URL: redis://redis:6379/0
+  DRIFTGUARD_DATABASE_URL: postgresql+psycopg://driftguard:${DRIFTGUARD_PG_PASSWORD:?set DRIFTGUARD_PG_PASSWORD}@postgres:5432/driftguard
+  DRIFTGUARD_QUEUE_URL: redis://:${DRIFTGUARD_REDIS_PASSWORD:?set DRIFTGUARD_REDIS_PASSWORD}@redis:6379/0
   DRIFTGUARD_DATA_DIR: /data
   # hosts a registered robot or network sensor may name (the fake controller's service; add
   # the cell's robot network, e.g. 192.168.10.0/24)
@@ -17,7 +21,7 @@ services:
     image: postgres:16
     environment:
       POSTGRES_USER: driftguard
-      POSTGRES_PASSWORD: driftguard
+      POSTGRES_PASSWORD: ${DRIFTGUARD_PG_PASSWORD:?set DRIFTGUARD_PG_PASSWORD}
       POSTGRES_DB: driftguard
     volumes:
       - pgdata:/var/lib/postgresql/data
@@ -29,6 +33,11 @@ services:
 
   redis:
     image: redis:7
+    # a password: anything else on the network can neither read nor plant queue messages
+    # (which are JSON, never pickles: app/jobs/queue.py)
+    command: ["redis-server", "--requirepass", "${DRIFTGUARD_REDIS_PASSWORD:?set DRIFTGUARD_REDIS_PASSWORD}"]
+    environment:
+      REDISCLI_AUTH: ${DRIFTGUARD_REDIS_PASSWORD:?set DRIFTGUARD_REDIS_PASSWORD}
     healthcheck:
       test: ["CMD", "redis-cli", "ping"]
       interval: 5s
@@ -49,7 +58,7 @@ services:
       # set to 1 behind the TLS reverse proxy (the cookie then travels over HTTPS only)
       DRIFTGUARD_COOKIE_SECURE: ${DRIFTGUARD_COOKIE_SECURE:-0}
     ports:
-      - "8000:8000"
+      - "127.0.0.1:8000:8000"  # the TLS reverse proxy on this host forwards here
     volumes:
       - data:/data
     depends_on:
@@ -82,7 +91,7 @@ services:
       redis:
         condition: service_healthy
     healthcheck:
-      test: ["CMD", "python", "-c", "import redis; redis.Redis.from_url('redis://redis:6379/0').ping()"]
+      test: ["CMD", "python", "-c", "import os, redis; redis.Redis.from_url(os.environ['DRIFTGUARD_QUEUE_URL']).ping()"]
       interval: 15s
       timeout: 5s
       retries: 5
@@ -90,9 +99,7 @@ services:
   fake-ur:
     image: driftguard:latest
     command: ["driftguard", "fake-ur", "--host", "0.0.0.0"]
-    ports:
-      - "30004:30004"
-      - "30003:30003"
+    # reached by the workers on the compose network only (fake-ur:30003/30004)
     healthcheck:
       test: ["CMD", "python", "-c", "import socket; socket.create_connection(('127.0.0.1', 30004), 2).close()"]
       interval: 10s

@@ -9,14 +9,23 @@ Backends, from :class:`app.settings.Settings`:
   so that many worker machines share one queue;
 - ``queue_url="memory://"`` → :class:`huey.MemoryHuey` (one process only; tests);
 - ``immediate=True`` → tasks run synchronously inside ``enqueue`` (tests), any backend.
+
+Messages are JSON (:class:`JsonSerializer`), never pickles: huey's default unpickles whatever
+it reads from the queue, so anything that can write to Redis (or the queue file) could make a
+worker run code. A DriftGuard task takes only ids, counts and names; anything else is refused
+when it is queued.
 """
 
 from __future__ import annotations
 
+import datetime as dt
+import json
 from typing import Any
 
 from huey import Huey, MemoryHuey, SqliteHuey
 from huey.consumer import Consumer
+from huey.registry import Message
+from huey.serializer import Serializer
 
 from app.settings import Settings
 
@@ -24,10 +33,63 @@ from app.settings import Settings
 QUEUE_NAME = "driftguard"
 
 
+class JsonSerializer(Serializer):
+    """huey's messages (and revocation records) as JSON: numbers, strings, booleans, None,
+    lists, string-keyed dicts, tuples and datetimes; anything else raises TypeError when the
+    task is queued, and a message that is not such JSON raises ValueError when it is read."""
+
+    def _serialize(self, data: Any) -> bytes:
+        return json.dumps(_encode(data), separators=(",", ":"), allow_nan=False).encode()
+
+    def _deserialize(self, data: bytes) -> Any:
+        try:
+            return _decode(json.loads(data))
+        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise ValueError(f"queue message is not a DriftGuard JSON message: {exc}") from None
+
+
+def _encode(v: Any) -> Any:
+    if isinstance(v, Message):
+        return {"__message__": {f: _encode(getattr(v, f)) for f in Message._fields}}
+    if isinstance(v, bool | int | float | str) or v is None:
+        return v
+    if isinstance(v, dt.datetime):
+        return {"__datetime__": v.isoformat()}
+    if isinstance(v, tuple):
+        return {"__tuple__": [_encode(x) for x in v]}
+    if isinstance(v, list):
+        return [_encode(x) for x in v]
+    if isinstance(v, dict) and all(isinstance(k, str) for k in v):
+        if any(k.startswith("__") and k.endswith("__") for k in v):
+            raise TypeError(f"queue message: reserved key in {sorted(v)}")
+        return {k: _encode(x) for k, x in v.items()}
+    raise TypeError(f"queue message: {type(v).__name__} is not JSON (a task takes ids and names)")
+
+
+def _decode(v: Any) -> Any:
+    if isinstance(v, list):
+        return [_decode(x) for x in v]
+    if not isinstance(v, dict):
+        return v
+    if "__message__" in v:
+        fields = v["__message__"]
+        return Message(**{f: _decode(fields[f]) for f in Message._fields})
+    if "__datetime__" in v:
+        return dt.datetime.fromisoformat(v["__datetime__"])
+    if "__tuple__" in v:
+        return tuple(_decode(x) for x in v["__tuple__"])
+    return {k: _decode(x) for k, x in v.items()}
+
+
 def make_huey(settings: Settings, *, immediate: bool = False) -> Huey:
     """The task queue described by ``settings`` (see the module docstring)."""
     url = settings.queue_url
-    common: dict[str, Any] = {"name": QUEUE_NAME, "immediate": immediate, "results": False}
+    common: dict[str, Any] = {
+        "name": QUEUE_NAME,
+        "immediate": immediate,
+        "results": False,
+        "serializer": JsonSerializer(),
+    }
     if url is not None and url.startswith(("redis://", "rediss://", "unix://")):
         from huey import RedisHuey
 
