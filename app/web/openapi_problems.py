@@ -6,7 +6,8 @@ the generated document once: each operation lists 422 (bad input), 500 (internal
 request id), 401 and 403 (no or a too-low credential; every operation but the health check,
 which declares ``security: []``; the document's ``bearer`` scheme is an API token), 404 where
 its path names a resource (``{…_id}``), 409 where it changes state
-(POST/PUT/PATCH/DELETE: a campaign or run not in a state that allows it) and 413 where it takes
+(POST/PUT/PATCH/DELETE: a campaign or run not in a state that allows it) or names a resource
+(a result its data cannot give yet) and 413 where it takes
 an upload, each with the ``Problem`` schema under ``application/problem+json``.
 """
 
@@ -71,7 +72,9 @@ def _error_codes(path: str, method: str, operation: dict) -> list[str]:
         codes += ["401", "403"]
     if "{" in path:
         codes.append("404")
-    if method in _CHANGES_STATE:
+    if method in _CHANGES_STATE or "{" in path:
+        # a change refused in the resource's state, or a derived result its data cannot give
+        # yet (e.g. the allowable drift of a campaign without a drift-free run)
         codes.append("409")
     body = operation.get("requestBody", {}).get("content", {})
     if "multipart/form-data" in body:

@@ -168,6 +168,17 @@ async def _internal(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+async def _overflow(request: Request, exc: OverflowError) -> JSONResponse:
+    """An integer in the request beyond what the store holds (64-bit): bad input, not a crash."""
+    return problem_response(
+        request,
+        422,
+        "validation-error",
+        "Invalid input",
+        "an integer in the request is beyond the range the store holds (−2⁶³ … 2⁶³−1)",
+    )
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Register every problem handler on ``app``."""
     app.add_exception_handler(RequestValidationError, _validation)  # type: ignore[arg-type]
@@ -180,4 +191,5 @@ def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(ImplausibleCalibrationError, _implausible_calibration)  # type: ignore[arg-type]
     for exc_type in (CampaignStateError, IllegalTransitionError, StorageError):
         app.add_exception_handler(exc_type, _conflict)
+    app.add_exception_handler(OverflowError, _overflow)  # type: ignore[arg-type]
     app.add_exception_handler(Exception, _internal)

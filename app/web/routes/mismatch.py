@@ -105,7 +105,8 @@ def _get(
 
 Overlays = Annotated[bool, Query(description="include the recording/twin overlays")]
 OverlayRun = Annotated[
-    int | None, Query(ge=1, description="only this run's overlays (implies overlays)")
+    int | None,
+    Query(ge=1, le=2**63 - 1, description="only this run's overlays (implies overlays)"),
 ]
 
 

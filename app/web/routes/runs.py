@@ -25,7 +25,7 @@ def list_runs(
     session: SessionDep,
     page: PageDep,
     user: CurrentUser,
-    campaign_id: Annotated[int | None, Query(ge=1)] = None,
+    campaign_id: Annotated[int | None, Query(ge=1, le=2**63 - 1)] = None,
     status_: RunStatusQuery = None,
 ) -> PageOut[RunOut]:
     """Runs by campaign and index, optionally filtered (an unknown ``status`` is a 422)."""
