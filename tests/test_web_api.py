@@ -357,11 +357,10 @@ def test_devices_calibrations_and_csv_upload(client: TestClient) -> None:
     bad = "delta_counts,force_n,deformation_mm\n0,0,0\n1,x,2\n2,2,3\n"
     body = _problem(_upload_calibration(client, dev["id"], "bad.csv", bad.encode()), 422, "bad.csv")
     assert body["line"] == 3 and body["column"] == "force_n"
-    # a campaign on this sensor uses its newest calibration
-    c = client.post(
-        "/api/v1/campaigns",
-        json={"name": "s", **SHORT, "drifts_ma_s": [0.0], "sensor_device_id": dev["id"]},
-    ).json()
+    # a campaign on this sensor (two calibrations now) must name the one it uses
+    body = {"name": "s", **SHORT, "drifts_ma_s": [0.0], "sensor_device_id": dev["id"]}
+    _problem(client.post("/api/v1/campaigns", json=body), 422, "calibration_id")
+    c = client.post("/api/v1/campaigns", json={**body, "calibration_id": cid}).json()
     run = _runs(client, c["id"])[0]
     assert run["conditions"]["calibration"]["calibration_id"] == cid
 

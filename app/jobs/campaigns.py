@@ -136,6 +136,9 @@ class CampaignRequest:
     body_region: str | None = None
     robot_device_id: int | None = None
     sensor_device_id: int | None = None
+    #: The sensor calibration the campaign converts counts with (None: the sensor's only one;
+    #: a sensor with several must be told which — never a silent "newest").
+    calibration_id: int | None = None
     model_id: int | None = None
     seed: int = 0
     repetitions: int = REPETITIONS
@@ -212,26 +215,58 @@ def _raw_force_covariance(row) -> list[list[float]] | None:
     return [list(r) for r in fit.covariance]
 
 
-def _sensor_calibration(session: Session, sensor_device_id: int | None) -> dict[str, Any]:
-    if sensor_device_id is not None:
-        page = repo.list_calibrations(session, device_id=sensor_device_id, limit=1)
-        if page.items:
-            c = page.items[0]
-            out = {
-                "name": c.name,
-                "force_fit": [c.force_slope, c.force_intercept],
-                "deformation_fit": [c.deformation_slope, c.deformation_intercept],
-                "source": f"calibration {c.id} of device {sensor_device_id}",
-                "calibration_id": c.id,
-            }
-            rng = _raw_force_range(c.raw_data)
-            if rng is not None:
-                out["force_range_n"] = rng
-            cov = _raw_force_covariance(c)
-            if cov is not None:
-                out["force_fit_covariance"] = cov
-            return out
-    return calibration_to_conditions(twin_device_calibration())
+def _chosen_calibration(session: Session, sensor_device_id: int | None, calibration_id: int | None):
+    """The calibration a campaign names (checked against its sensor), the sensor's only one, or
+    None (no sensor, or one without calibrations: the twin's device calibration)."""
+    if calibration_id is not None:
+        if sensor_device_id is None:
+            raise PlanError("calibration_id", "a calibration needs its sensor_device_id")
+        try:
+            c = repo.get_calibration(session, calibration_id)
+        except NotFoundError:
+            raise PlanError(
+                "calibration_id", f"calibration {calibration_id} does not exist"
+            ) from None
+        if c.device_id != sensor_device_id:
+            raise PlanError(
+                "calibration_id",
+                f"calibration {calibration_id} belongs to device {c.device_id}, not to the "
+                f"sensor {sensor_device_id}",
+            )
+        return c
+    if sensor_device_id is None:
+        return None
+    page = repo.list_calibrations(session, device_id=sensor_device_id, limit=20)
+    if page.total > 1:
+        ids = ", ".join(str(c.id) for c in page.items)
+        raise PlanError(
+            "calibration_id",
+            f"sensor {sensor_device_id} has {page.total} calibrations ({ids}"
+            f"{', …' if page.total > len(page.items) else ''}): name the one this campaign uses",
+        )
+    return page.items[0] if page.items else None
+
+
+def _sensor_calibration(
+    session: Session, sensor_device_id: int | None, calibration_id: int | None = None
+) -> dict[str, Any]:
+    c = _chosen_calibration(session, sensor_device_id, calibration_id)
+    if c is None:
+        return calibration_to_conditions(twin_device_calibration())
+    out = {
+        "name": c.name,
+        "force_fit": [c.force_slope, c.force_intercept],
+        "deformation_fit": [c.deformation_slope, c.deformation_intercept],
+        "source": f"calibration {c.id} of device {sensor_device_id}",
+        "calibration_id": c.id,
+    }
+    rng = _raw_force_range(c.raw_data)
+    if rng is not None:
+        out["force_range_n"] = rng
+    cov = _raw_force_covariance(c)
+    if cov is not None:
+        out["force_fit_covariance"] = cov
+    return out
 
 
 def plan_runs(
@@ -321,7 +356,7 @@ def create_campaign(session: Session, req: CampaignRequest) -> Campaign:
             check_cell(robot.backend, None if sensor is None else sensor.backend)
         except DeviceConfigError as exc:
             raise PlanError("sensor_device_id", str(exc)) from None
-    calibration = _sensor_calibration(session, req.sensor_device_id)
+    calibration = _sensor_calibration(session, req.sensor_device_id, req.calibration_id)
     specs = plan_runs(req, calibration=calibration, physical=physical)
     stages = PAPER_STAGES if req.preset == PRESET_PAPER else CUSTOM_STAGES
     config = {

@@ -171,7 +171,14 @@ class CampaignIn(BaseModel):
     preset: Literal["paper-replication", "custom"] = "paper-replication"
     body_region: str | None = Field(default=None, description="ISO/TS 15066 region id")
     robot_device_id: int | None = Field(default=None, ge=1)
-    sensor_device_id: int | None = Field(default=None, ge=1)
+    sensor_device_id: int | None = Field(default=None, ge=1, le=2**63 - 1)
+    calibration_id: int | None = Field(
+        default=None,
+        ge=1,
+        le=2**63 - 1,
+        description="the sensor calibration to convert counts with; required when the sensor "
+        "has more than one",
+    )
     model_id: int | None = Field(default=None, ge=1)
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     repetitions: int = Field(default=3, ge=1, le=50)
@@ -221,6 +228,7 @@ class CampaignIn(BaseModel):
             body_region=self.body_region,
             robot_device_id=self.robot_device_id,
             sensor_device_id=self.sensor_device_id,
+            calibration_id=self.calibration_id,
             model_id=self.model_id,
             seed=self.seed,
             repetitions=self.repetitions,

@@ -68,9 +68,14 @@ def _form_options(session) -> dict[str, Any]:
     robots = repo.list_devices(session, kind="robot", limit=repo.MAX_PAGE_SIZE).items
     sensors = repo.list_devices(session, kind="sensor", limit=repo.MAX_PAGE_SIZE).items
     models = repo.list_velocity_models(session, limit=repo.MAX_PAGE_SIZE).items
+    calibrations = [
+        (d, repo.list_calibrations(session, device_id=d.id, limit=repo.MAX_PAGE_SIZE).items)
+        for d in sensors
+    ]
     return {
         "robots": robots,
         "sensors": sensors,
+        "calibrations": [(d, cals) for d, cals in calibrations if cals],
         "models": models,
         "regions": list(BODY_REGIONS.values()),
         "preset_labels": PRESET_LABELS,
@@ -83,6 +88,7 @@ DEFAULT_FORM = {
     "body_region": DEFAULT_REGION,
     "robot_device_id": "",
     "sensor_device_id": "",
+    "calibration_id": "",
     "model_id": "",
     "repetitions": "3",
     "seed": "0",
@@ -196,6 +202,7 @@ def campaign_create(
     body_region: Annotated[str, Form()] = DEFAULT_REGION,
     robot_device_id: Annotated[str, Form()] = "",
     sensor_device_id: Annotated[str, Form()] = "",
+    calibration_id: Annotated[str, Form()] = "",
     model_id: Annotated[str, Form()] = "",
     repetitions: Annotated[str, Form()] = "3",
     seed: Annotated[str, Form()] = "0",
@@ -214,6 +221,7 @@ def campaign_create(
         "body_region": body_region,
         "robot_device_id": robot_device_id,
         "sensor_device_id": sensor_device_id,
+        "calibration_id": calibration_id,
         "model_id": model_id,
         "repetitions": repetitions,
         "seed": seed,
@@ -230,6 +238,7 @@ def campaign_create(
     parsers = {
         "robot_device_id": _opt_int,
         "sensor_device_id": _opt_int,
+        "calibration_id": _opt_int,
         "model_id": _opt_int,
         "repetitions": int,
         "seed": int,
