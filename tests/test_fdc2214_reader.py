@@ -174,8 +174,16 @@ def test_reconnect_after_bridge_reboot_starts_new_epoch() -> None:
         block = reader.drain()
         assert np.all(np.diff(block.t_mapped_s) > 0)
         assert np.all(np.diff(block.bridge_time_s) > 0)
-        # the mapping is re-learned for the new epoch: mapped ≈ true acquisition time
-        true_t = {s.raw: s.t_true_s for s in fake.sent}
+        # the mapping is re-learned for the new epoch: mapped ≈ true acquisition time (the fake
+        # logs a sample just after writing it: wait until the last ones read are logged)
+        last = {int(r) for r in block.raw[-10:]}
+
+        def logged() -> dict[int, float]:
+            with fake._lock:
+                return {s.raw: s.t_true_s for s in fake.sent}
+
+        assert wait_until(lambda: last <= set(logged()), 1.0)
+        true_t = logged()
         err = block.t_mapped_s[-10:] - np.array([true_t[int(r)] for r in block.raw[-10:]])
         assert np.max(np.abs(err)) < 2e-3
 
