@@ -72,6 +72,11 @@ class Settings(BaseSettings):
     cookie_secure: bool = False
     #: Browser session lifetime, s (``DRIFTGUARD_SESSION_MAX_AGE_S``; default 12 h).
     session_max_age_s: int = Field(default=12 * 3600, ge=60, le=30 * 86400)
+    #: State changes one user (or token's user) may send: ``write_burst`` at once, then
+    #: ``write_rate_per_s`` (``DRIFTGUARD_WRITE_RATE_PER_S``, ``DRIFTGUARD_WRITE_BURST``); more
+    #: get 429 with ``Retry-After``. Reads are not limited.
+    write_rate_per_s: float = Field(default=20.0, gt=0.0, le=10_000.0)
+    write_burst: float = Field(default=120.0, ge=1.0, le=100_000.0)
     #: Password of the ``admin`` created on a store without users (``DRIFTGUARD_ADMIN_PASSWORD``,
     #: for provisioning); empty → a generated one-time password, printed once by ``serve``.
     admin_password: str = ""

@@ -42,7 +42,14 @@ SENT: list[tuple[str, str, int]] = []
 @pytest.fixture(scope="module")
 def api(tmp_path_factory) -> Iterator[tuple[object, str]]:
     data = tmp_path_factory.mktemp("api-fuzz")
-    s = get_settings(data_dir=data, queue_url="memory://", allowed_hosts="localhost,testserver")
+    # the write rate limit is tested in test_auth; here every generated change reaches a handler
+    s = get_settings(
+        data_dir=data,
+        queue_url="memory://",
+        allowed_hosts="localhost,testserver",
+        write_rate_per_s=10_000,
+        write_burst=100_000,
+    )
     upgrade_database(s.database_url)
     app = create_app(s)
     with TestClient(app) as c:

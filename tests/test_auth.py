@@ -275,3 +275,28 @@ def test_the_openapi_states_the_bearer_scheme_and_the_401_and_403(client):
     assert {"401", "403"} <= set(ops["get"]["responses"]) and "401" in ops["post"]["responses"]
     health = doc["paths"]["/api/v1/health"]["get"]
     assert health["security"] == [] and "401" not in health["responses"]
+
+
+def test_changes_beyond_the_rate_limit_get_429_and_reads_go_on(tmp_path):
+    from app.web.auth import TokenBucket
+
+    settings = get_settings(data_dir=tmp_path / "rl", write_rate_per_s=0.5, write_burst=2)
+    upgrade_database(settings.database_url)
+    with TestClient(create_app(settings, immediate_queue=True)) as c:
+        token = make_token(_sf(c), "engineer", "flood")
+        body = {**SHORT, "name": "x", "queue": False}
+        codes = [
+            c.post("/api/v1/campaigns", json=body, headers=_bearer(token)).status_code
+            for _ in range(4)
+        ]
+        assert codes[:2] == [201, 201] and codes[2:] == [429, 429]
+        r = c.post("/api/v1/campaigns", json=body, headers=_bearer(token))
+        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
+        assert "0.5/s" in r.json()["detail"]
+        assert c.get("/api/v1/campaigns", headers=_bearer(token)).status_code == 200
+        other = make_token(_sf(c), "engineer", "calm")  # another user has its own bucket
+        assert c.post("/api/v1/campaigns", json=body, headers=_bearer(other)).status_code == 201
+        assert c.get("/api/v1/campaigns", headers=_bearer(token)).json()["total"] == 3
+    b = TokenBucket(rate_per_s=2.0, burst=1.0)
+    assert b.take("k", now=0.0) == 0.0 and b.take("k", now=0.1) == pytest.approx(0.4)
+    assert b.take("k", now=0.6) == 0.0

@@ -27,7 +27,13 @@ from app import __version__
 from app.jobs.queue import make_consumer
 from app.jobs.recovery import recover_orphaned_runs
 from app.settings import Settings, get_settings, session_secret
-from app.web.auth import SESSION_COOKIE, AuthMiddleware, LoginThrottle, csrf_protect
+from app.web.auth import (
+    SESSION_COOKIE,
+    AuthMiddleware,
+    LoginThrottle,
+    TokenBucket,
+    csrf_protect,
+)
 from app.web.openapi_problems import install_problem_openapi
 from app.web.pages import install_pages
 from app.web.problems import install_problem_handlers
@@ -93,7 +99,11 @@ def create_app(
     install_problem_openapi(app)
     # inside out: the session cookie is read before the principal, both after the host and
     # origin checks (app.web.security)
-    app.add_middleware(AuthMiddleware, session_factory=runtime.session_factory)
+    app.add_middleware(
+        AuthMiddleware,
+        session_factory=runtime.session_factory,
+        write_limiter=TokenBucket(settings.write_rate_per_s, settings.write_burst),
+    )
     app.add_middleware(
         SessionMiddleware,
         secret_key=session_secret(settings),

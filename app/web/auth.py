@@ -97,9 +97,10 @@ def _bearer(scope: Scope) -> str | None:
 class AuthMiddleware:
     """Authenticate each HTTP request and enforce :func:`required_role` (pure ASGI)."""
 
-    def __init__(self, app: ASGIApp, session_factory) -> None:
+    def __init__(self, app: ASGIApp, session_factory, write_limiter=None) -> None:
         self.app = app
         self.session_factory = session_factory
+        self.write_limiter = write_limiter
 
     def _from_token(self, token: str) -> Principal | None:
         with self.session_factory() as s:
@@ -193,6 +194,21 @@ class AuthMiddleware:
             )
             await self._respond(principal, response, scope, receive, send)
             return
+        if method not in SAFE_METHODS and self.write_limiter is not None:
+            wait_s = self.write_limiter.take(principal.name)
+            if wait_s > 0:
+                response = problem_response(
+                    request,
+                    429,
+                    "rate-limited",
+                    "Too many changes",
+                    f"{principal.name!r} sent changes faster than "
+                    f"{self.write_limiter.rate_per_s:g}/s (bursts of "
+                    f"{self.write_limiter.burst:g}); retry in {wait_s:.1f} s",
+                )
+                response.headers["Retry-After"] = str(max(1, round(wait_s + 0.5)))
+                await self._respond(principal, response, scope, receive, send)
+                return
         if not audited(method, path):
             await self.app(scope, receive, send)
             return
@@ -246,6 +262,27 @@ async def csrf_protect(request: Request) -> None:
             "session must carry the token of its page (reload the page and try again); API "
             "clients send a bearer token instead",
         )
+
+
+class TokenBucket:
+    """Per-key token buckets: ``burst`` requests at once, refilled at ``rate_per_s``."""
+
+    def __init__(self, rate_per_s: float, burst: float) -> None:
+        self.rate_per_s, self.burst = float(rate_per_s), float(burst)
+        self._state: dict[str, tuple[float, float]] = {}
+
+    def take(self, key: str, now: float | None = None) -> float:
+        """0 when the request may go (one token taken), else the seconds until it may."""
+        now = time.monotonic() if now is None else now
+        tokens, last = self._state.get(key, (self.burst, now))
+        tokens = min(self.burst, tokens + (now - last) * self.rate_per_s)
+        if tokens >= 1.0:
+            self._state[key] = (tokens - 1.0, now)
+            return 0.0
+        self._state[key] = (tokens, now)
+        if len(self._state) > 10_000:
+            self._state.clear()  # bounded memory
+        return (1.0 - tokens) / self.rate_per_s
 
 
 class LoginThrottle:

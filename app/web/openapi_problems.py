@@ -55,6 +55,7 @@ ERROR_DESCRIPTIONS = {
     "403": "Authenticated, but the token's role is too low for this operation (or, from a "
     "browser session, the CSRF token is missing)",
     "413": "Upload too large",
+    "429": "Too many changes from this user: retry after the Retry-After header's seconds",
     "422": "Invalid input: the problem names the field, file, line and column",
     "500": "Internal error: the body carries a request id, the server log the details",
 }
@@ -72,6 +73,8 @@ def _error_codes(path: str, method: str, operation: dict) -> list[str]:
         codes += ["401", "403"]
     if "{" in path:
         codes.append("404")
+    if method in _CHANGES_STATE and path not in _PUBLIC:
+        codes.append("429")
     if method in _CHANGES_STATE or "{" in path:
         # a change refused in the resource's state, or a derived result its data cannot give
         # yet (e.g. the allowable drift of a campaign without a drift-free run)
