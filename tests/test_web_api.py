@@ -493,3 +493,26 @@ def test_repository_untouched_by_handlers_smoke(client: TestClient, tmp_path: Pa
     assert str(tmp_path) in runtime.settings.database_url
     with runtime.session_factory() as s:
         assert repo.list_campaigns(s).total == 0
+
+
+def test_the_verdict_table_exports_as_csv(client: TestClient) -> None:
+    import csv
+    import io
+
+    c = _done_campaign(client)
+    runs = _runs(client, c["id"])
+    r = client.get(f"/api/v1/campaigns/{c['id']}/verdicts.csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert "attachment" in r.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert len(rows) == len(runs)
+    by_id = {int(row["run_id"]): row for row in rows}
+    for run in runs:
+        row, v = by_id[run["id"]], run["verdict"]
+        assert row["verdict"] == v["label"] and row["status"] == run["status"]
+        assert float(row["quasi_static_force_n"]) == pytest.approx(v["quasi_static_force_n"])
+        assert float(row["speed_deg_s"]) == run["speed_deg_s"]
+        assert len(row["seal_sha256"]) == 64 and row["latest_attempt"] == "true"
+    assert client.get("/api/v1/campaigns/999/verdicts.csv").status_code == 404
+    page = client.get(f"/campaigns/{c['id']}/summary").text
+    assert f'href="/api/v1/campaigns/{c["id"]}/verdicts.csv"' in page

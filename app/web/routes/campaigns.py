@@ -91,6 +91,87 @@ def campaign_runs(
     )
 
 
+#: The columns of a campaign's verdict table (CSV), forces in N, speeds °/s, drifts mA/s.
+VERDICT_COLUMNS = (
+    "run_id",
+    "index_in_campaign",
+    "latest_attempt",
+    "phase",
+    "speed_deg_s",
+    "drift_ma_s",
+    "compensation",
+    "repetition",
+    "status",
+    "verdict",
+    "quasi_static_force_n",
+    "quasi_static_limit_n",
+    "quasi_static_margin_n",
+    "peak_transient_force_n",
+    "transient_limit_n",
+    "transient_margin_n",
+    "stop_time_s",
+    "stop_reason",
+    "reasons",
+    "seal_sha256",
+)
+
+
+@router.get("/{campaign_id}/verdicts.csv", response_class=Response)
+def campaign_verdicts_csv(campaign_id: int, session: SessionDep, user: CurrentUser) -> Response:
+    """Every run of the campaign with its verdict, one row each, as CSV (UTF-8, comma
+    separated; forces N, speeds °/s, drifts mA/s; ``latest_attempt`` false for a run that a
+    re-queued copy superseded; ``seal_sha256`` the run's evidence seal)."""
+    import csv
+    import io
+
+    from app.storage.evidence import run_seals
+
+    campaign = repo.get_campaign(session, campaign_id)
+    runs = cj.all_runs(session, campaign_id)
+    latest = {r.id for r in cj.latest_attempts(runs)}
+    seals = run_seals(session, [r.id for r in runs])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(VERDICT_COLUMNS)
+    for r in runs:
+        v = verdict_view(r.verdict, r.metrics) or {}
+        w.writerow(
+            [
+                r.id,
+                r.index_in_campaign,
+                str(r.id in latest).lower(),
+                r.conditions.get("phase", ""),
+                r.speed_deg_s,
+                r.drift_ma_s,
+                str(bool(r.compensation)).lower(),
+                r.repetition,
+                r.status,
+                v.get("label", ""),
+                *(
+                    "" if v.get(k) is None else repr(float(v[k]))
+                    for k in (
+                        "quasi_static_force_n",
+                        "quasi_static_limit_n",
+                        "quasi_static_margin_n",
+                        "peak_transient_force_n",
+                        "transient_limit_n",
+                        "transient_margin_n",
+                    )
+                ),
+                "" if r.stop_time_s is None else repr(float(r.stop_time_s)),
+                r.stop_reason or "",
+                "; ".join(str(x) for x in v.get("reasons", [])),
+                seals.get(r.id) or "",
+            ]
+        )
+    name = f"driftguard-campaign-{campaign.id}-verdicts.csv"
+    return Response(
+        buf.getvalue(),
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
+
+
 @router.post("/{campaign_id}/queue", response_model=CampaignOut, status_code=202)
 def queue_campaign(campaign_id: int, jobs: JobsDep, user: CurrentUser) -> CampaignOut:
     """Queue a ``created`` campaign as a unit (409 otherwise)."""
