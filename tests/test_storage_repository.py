@@ -289,3 +289,41 @@ def test_cascade_delete(session: Session) -> None:
     repo.delete_campaign(session, cid)
     assert session.scalar(select(func.count()).select_from(SeriesRow)) == 0
     assert session.scalar(select(func.count()).select_from(RunRow)) == 0
+
+
+def test_a_write_refused_as_busy_is_run_again_until_the_other_writer_is_done(tmp_path):
+    import sqlite3
+    import threading
+
+    from sqlalchemy.exc import OperationalError
+
+    from app.settings import get_settings
+
+    url = get_settings(data_dir=tmp_path / "busy").database_url
+    upgrade_database(url)
+    # a short busy timeout: SQLite gives up waiting after 20 ms, the repository retries
+    engine = make_engine(url, busy_timeout_ms=20)
+    session = make_session_factory(engine)()
+    path = url.removeprefix("sqlite:///")
+    other = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")  # another writer holds the write lock…
+    release = threading.Timer(0.3, lambda: other.execute("COMMIT"))  # …for 0.3 s
+    release.start()
+    try:
+        c = repo.create_campaign(session, name="while busy", preset="custom", config={})
+        assert repo.get_campaign(session, c.id).name == "while busy"
+    finally:
+        release.join()
+        other.close()
+    # a writer that never lets go: the last attempt's error comes through, nothing written
+    other = sqlite3.connect(path, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        with pytest.raises(OperationalError, match="locked"):
+            repo.create_campaign(session, name="never", preset="custom", config={})
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    assert [x.name for x in repo.list_campaigns(session).items] == ["while busy"]
+    session.close()
+    engine.dispose()

@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from sqlalchemy import Select, delete, func, select, update
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.core.calibration import check_plausible_slopes
@@ -82,24 +82,38 @@ ChannelData = tuple[np.ndarray | None, np.ndarray, str]
 # --- helpers ---------------------------------------------------------------------------------
 
 
-def _commit(session: Session) -> None:
-    try:
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
+#: Attempts of a write transaction that SQLite refused as busy (locked by another writer past
+#: the busy timeout, or a read snapshot gone stale in WAL mode); waits double from the first.
+BUSY_ATTEMPTS = 6
+BUSY_FIRST_WAIT_S = 0.025
+
+
+def _is_busy(exc: BaseException) -> bool:
+    """Whether ``exc`` is SQLite's "database is locked" / "busy" (safe to run again)."""
+    if not isinstance(exc, OperationalError):
+        return False
+    text = str(getattr(exc, "orig", exc)).lower()
+    return "database is locked" in text or "database is busy" in text
 
 
 def _write(session: Session, work: Callable[[], T]) -> T:
-    """Run ``work`` then commit; roll back and re-raise on any error."""
-    try:
-        result = work()
-        session.flush()
-    except BaseException:
-        session.rollback()
-        raise
-    _commit(session)
-    return result
+    """Run ``work`` then commit, as one transaction; roll back and re-raise on any error. A
+    transaction SQLite refuses as busy is rolled back and run again from the start (up to
+    :data:`BUSY_ATTEMPTS` times, waits doubling from :data:`BUSY_FIRST_WAIT_S`)."""
+    wait_s = BUSY_FIRST_WAIT_S
+    for attempt in range(BUSY_ATTEMPTS):
+        try:
+            result = work()
+            session.flush()
+            session.commit()
+            return result
+        except BaseException as exc:
+            session.rollback()
+            if not _is_busy(exc) or attempt == BUSY_ATTEMPTS - 1:
+                raise
+            time.sleep(wait_s)
+            wait_s *= 2
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 #: Row ids and offsets are 64-bit signed integers in SQLite and PostgreSQL; a larger one cannot
