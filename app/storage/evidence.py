@@ -227,19 +227,7 @@ def verify_store(session: Session) -> VerifyReport:
         if row.evidence_sha256 is None:
             rep.unsealed_runs.append(row.id)
             continue
-        series = session.scalars(select(SeriesRow).where(SeriesRow.run_id == row.id)).all()
-        if run_sha256(row, series) != row.evidence_sha256:
-            rep.problems.append(
-                f"run {row.id} (campaign {row.campaign_id}): its content changed after it was "
-                "sealed"
-            )
-        logged = audited_runs.get(row.id)
-        if logged is None:
-            rep.problems.append(f"run {row.id}: sealed, but no audit entry records its seal")
-        elif logged != row.evidence_sha256:
-            rep.problems.append(
-                f"run {row.id}: its stored seal differs from the one the audit log recorded"
-            )
+        rep.problems.extend(_run_problems(session, row, audited_runs))
     audited_campaigns = _latest_seals(session, "campaign")
     for row in session.scalars(select(CampaignRow).order_by(CampaignRow.id)):
         if row.evidence_sha256 is None:
@@ -287,22 +275,32 @@ def campaign_seal(session: Session, campaign_id: int) -> str | None:
     return session.scalar(select(CampaignRow.evidence_sha256).where(CampaignRow.id == campaign_id))
 
 
+def _run_problems(session: Session, row: RunRow, audited: dict[int, str]) -> list[str]:
+    """What no longer matches for one sealed run: its content against its seal, its seal
+    against the one its audit entry recorded."""
+    out = []
+    series = session.scalars(select(SeriesRow).where(SeriesRow.run_id == row.id)).all()
+    if run_sha256(row, series) != row.evidence_sha256:
+        out.append(
+            f"run {row.id} (campaign {row.campaign_id}): its content changed after it was sealed"
+        )
+    logged = audited.get(row.id)
+    if logged is None:
+        out.append(f"run {row.id}: sealed, but no audit entry records its seal")
+    elif logged != row.evidence_sha256:
+        out.append(f"run {row.id}: its stored seal differs from the one the audit log recorded")
+    return out
+
+
 def verify_runs(session: Session, run_ids: Iterable[int]) -> list[str]:
-    """The seal problems of some runs (as :func:`verify_store` words them; series bytes are
-    checked whenever they are read)."""
+    """The seal problems of some runs, worded as :func:`verify_store` words them (series
+    bytes are checked whenever they are read)."""
     ids = list(run_ids)
     if not ids:
         return []
     audited = _latest_seals(session, "run")
-    problems = []
+    problems: list[str] = []
     for row in session.scalars(select(RunRow).where(RunRow.id.in_(ids)).order_by(RunRow.id)):
-        if row.status not in SEALED_STATUSES or row.evidence_sha256 is None:
-            continue
-        series = session.scalars(select(SeriesRow).where(SeriesRow.run_id == row.id)).all()
-        if run_sha256(row, series) != row.evidence_sha256:
-            problems.append(f"run {row.id}: its content changed after it was sealed")
-        elif audited.get(row.id) != row.evidence_sha256:
-            problems.append(
-                f"run {row.id}: its stored seal differs from the one the audit log recorded"
-            )
+        if row.status in SEALED_STATUSES and row.evidence_sha256 is not None:
+            problems.extend(_run_problems(session, row, audited))
     return problems
