@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass
 
 from pwdlib import PasswordHash
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -68,6 +68,8 @@ class Principal:
     via: str
     token_id: int | None = None
     password_expired: bool = False
+    #: When the credential stops being valid by itself (a token's expiry, Unix s; None: never).
+    valid_until_s: float | None = None
 
     def allows(self, role: str) -> bool:
         """Whether this principal's role reaches ``role``."""
@@ -264,25 +266,68 @@ def _sha256(secret: str) -> str:
 
 def verify_token(session: Session, token: str, now_s: float | None = None) -> Principal | None:
     """The principal a bearer token stands for, or None (malformed, unknown, wrong secret,
-    revoked, expired, or its user disabled)."""
+    revoked, expired, or its user disabled); notes the token's use (at most one write a
+    minute per token)."""
+    now = time.time() if now_s is None else now_s
+    principal, stale = check_token(session, token, now)
+    if principal is not None and stale:
+        touch_token(session, principal.token_id, now)
+    return principal
+
+
+def check_token(session: Session, token: str, now_s: float) -> tuple[Principal | None, bool]:
+    """:func:`verify_token` without the write: the principal (or None) and whether the
+    token's ``last_used_at`` is more than a minute old (then :func:`touch_token`).
+
+    Checked against the database on every request (a revocation or a disable acts on the very
+    next request, from any process), in one Core query over the token and its user (the ORM's
+    two loads cost more than most routes' own work under load); a read only, so the web layer
+    may run it on the event loop (SQLite in WAL mode: a reader never waits on a writer)."""
     m = _TOKEN.match(token)
     if m is None:
-        return None
-    row = session.get(ApiTokenRow, int(m.group(1)))
+        return None, False
+    t, u = ApiTokenRow.__table__.c, UserRow.__table__.c
+    row = session.execute(
+        select(
+            t.id,
+            t.secret_sha256,
+            t.role,
+            t.expires_at,
+            t.revoked_at,
+            t.last_used_at,
+            u.id.label("user_id"),
+            u.name,
+            u.role.label("user_role"),
+            u.disabled,
+        )
+        .join_from(ApiTokenRow.__table__, UserRow.__table__, t.user_id == u.id)
+        .where(t.id == int(m.group(1)))
+    ).first()
     if row is None or not hmac.compare_digest(row.secret_sha256, _sha256(m.group(2))):
-        return None
-    now = time.time() if now_s is None else now_s
-    if row.revoked_at is not None or row.expires_at <= now:
-        return None
-    user = session.get(UserRow, row.user_id)
-    if user is None or user.disabled:
-        return None
+        return None, False
+    if row.revoked_at is not None or row.expires_at <= now_s or row.disabled:
+        return None, False
     # a token never acts above its user's present role
-    role = ROLES[min(role_rank(row.role), role_rank(user.role))]
-    if row.last_used_at is None or now - row.last_used_at > 60.0:
-        row.last_used_at = now  # at most one write a minute per token
-        session.commit()
-    return Principal(user_id=user.id, name=user.name, role=role, via="token", token_id=row.id)
+    role = ROLES[min(role_rank(row.role), role_rank(row.user_role))]
+    stale = row.last_used_at is None or now_s - row.last_used_at > 60.0
+    p = Principal(
+        user_id=row.user_id,
+        name=row.name,
+        role=role,
+        via="token",
+        token_id=row.id,
+        valid_until_s=row.expires_at,
+    )
+    return p, stale
+
+
+def touch_token(session: Session, token_id: int | None, now_s: float) -> None:
+    """Set a token's ``last_used_at`` (a write: the web layer runs it off the event loop)."""
+    t = ApiTokenRow.__table__.c
+    session.execute(
+        update(ApiTokenRow.__table__).where(t.id == token_id).values(last_used_at=now_s)
+    )
+    session.commit()
 
 
 def session_principal(session: Session, user_id: int, version: int) -> Principal | None:

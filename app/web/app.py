@@ -103,6 +103,7 @@ def create_app(
         AuthMiddleware,
         session_factory=runtime.session_factory,
         write_limiter=TokenBucket(settings.write_rate_per_s, settings.write_burst),
+        loop_session_factory=runtime.loop_session_factory,
     )
     app.add_middleware(
         SessionMiddleware,
@@ -119,3 +120,9 @@ def create_app(
     install_pages(app, dependencies=csrf)
     app.mount("/static", StaticFiles(directory=str(STATIC_DIR), check_dir=False), name="static")
     return app
+
+
+def create_web_app() -> FastAPI:
+    """The app of one of several web processes (``driftguard serve --web-processes N``):
+    settings from the environment, no queue consumer (the supervising process runs it)."""
+    return create_app()

@@ -32,7 +32,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from app.services.accounts import Principal, session_principal, verify_token
+from app.services.accounts import Principal, check_token, session_principal, touch_token
 from app.storage import audit
 from app.web.problems import ApiProblem, problem_response
 
@@ -94,21 +94,126 @@ def _bearer(scope: Scope) -> str | None:
     return None
 
 
+#: A token's ``last_used_at`` is written at most this often (s).
+TOUCH_EVERY_S = 60.0
+
+
+class PrincipalCache:
+    """Who a credential stood for, kept only while the database is unchanged.
+
+    SQLite's ``PRAGMA data_version`` (on the event loop's own connection) changes whenever any
+    other connection — a route, the worker, the CLI in another process — commits; the cache
+    is emptied then. So a revocation, a disable, a role or password change acts on the very
+    next request, as without a cache, and a token's expiry is checked on every hit. Without a
+    loop connection of SQLite (PostgreSQL, an in-memory database) nothing is cached.
+    """
+
+    MAX_ENTRIES = 4096
+
+    def __init__(self, loop_session_factory) -> None:
+        self._engine = None
+        if loop_session_factory is not None:
+            engine = loop_session_factory.kw["bind"]
+            if engine.dialect.name == "sqlite":
+                self._engine = engine
+        self._version: tuple[object, int] | None = None
+        self._entries: dict[tuple, list] = {}
+
+    def _fresh(self) -> bool:
+        if self._engine is None:
+            return False
+        with self._engine.connect() as c:  # the loop's one pooled connection
+            conn = c.connection.driver_connection
+            version = (conn, conn.execute("PRAGMA data_version").fetchone()[0])
+        # data_version counts per connection: a new connection (the engine was disposed and
+        # reopened) starts a new count, so the connection is part of the key
+        if self._version is None or version[0] is not self._version[0]:
+            self._entries.clear()
+        elif version[1] != self._version[1]:
+            self._entries.clear()
+        self._version = version
+        return True
+
+    def get(self, key: tuple, now_s: float) -> tuple[Principal | None, float] | None:
+        """``(principal or None, last "used" write)`` while valid, else None (look it up)."""
+        if not self._fresh():
+            return None
+        entry = self._entries.get(key)
+        if entry is None:
+            return None
+        principal, touched_s = entry
+        if principal is not None and principal.valid_until_s is not None:
+            if now_s >= principal.valid_until_s:
+                return None
+        return principal, touched_s
+
+    def put(self, key: tuple, principal: Principal | None, now_s: float) -> None:
+        if self._engine is None:
+            return
+        if len(self._entries) >= self.MAX_ENTRIES:
+            self._entries.clear()
+        self._entries[key] = [principal, now_s]
+
+    def touched(self, key: tuple, now_s: float) -> None:
+        entry = self._entries.get(key)
+        if entry is not None:
+            entry[1] = now_s
+
+
 class AuthMiddleware:
     """Authenticate each HTTP request and enforce :func:`required_role` (pure ASGI)."""
 
-    def __init__(self, app: ASGIApp, session_factory, write_limiter=None) -> None:
+    def __init__(
+        self, app: ASGIApp, session_factory, write_limiter=None, loop_session_factory=None
+    ) -> None:
         self.app = app
         self.session_factory = session_factory
         self.write_limiter = write_limiter
+        self.loop_session_factory = loop_session_factory
+        self.cache = PrincipalCache(loop_session_factory)
 
-    def _from_token(self, token: str) -> Principal | None:
-        with self.session_factory() as s:
-            return verify_token(s, token)
+    async def _read(self, fn, *args):
+        """``fn(session, *args)``, a short read: on the event loop with its own connection
+        (:attr:`WebRuntime.loop_session_factory`; a thread-pool hop costs more than the
+        query), else in the thread pool."""
+        if self.loop_session_factory is None:
+            return await run_in_threadpool(self._read_in_pool, fn, *args)
+        with self.loop_session_factory() as s:
+            return fn(s, *args)
 
-    def _from_session(self, uid: int, ver: int) -> Principal | None:
+    def _read_in_pool(self, fn, *args):
         with self.session_factory() as s:
-            return session_principal(s, uid, ver)
+            return fn(s, *args)
+
+    async def _from_token(self, token: str) -> Principal | None:
+        # checked on every request (a cache hit only while nothing was written, see
+        # PrincipalCache); the once-a-minute "last used" write in the thread pool, where
+        # waiting on another writer blocks nothing else
+        now = time.time()
+        hit = self.cache.get(("token", token), now)
+        if hit is not None:
+            principal, touched_s = hit
+            stale = principal is not None and now - touched_s > TOUCH_EVERY_S
+        else:
+            principal, stale = await self._read(check_token, token, now)
+            self.cache.put(("token", token), principal, now)
+        if principal is not None and stale:
+            await run_in_threadpool(self._touch, principal.token_id, now)
+            self.cache.touched(("token", token), now)
+        return principal
+
+    async def _from_session(self, uid: int, ver: int) -> Principal | None:
+        now = time.time()
+        hit = self.cache.get(("session", uid, ver), now)
+        if hit is not None:
+            return hit[0]
+        principal = await self._read(session_principal, uid, ver)
+        self.cache.put(("session", uid, ver), principal, now)
+        return principal
+
+    def _touch(self, token_id: int | None, now_s: float) -> None:
+        with self.session_factory() as s:
+            touch_token(s, token_id, now_s)
 
     def _audit(self, p: Principal, scope: Scope, status: int) -> None:
         method, path = scope.get("method", ""), scope.get("path", "")
@@ -137,13 +242,13 @@ class AuthMiddleware:
         bad_token = False
         token = _bearer(scope)
         if token is not None:
-            principal = await run_in_threadpool(self._from_token, token) if token else None
+            principal = await self._from_token(token) if token else None
             bad_token = principal is None
         else:
             sess = scope.get("session") or {}
             uid, ver = sess.get("uid"), sess.get("ver")
             if isinstance(uid, int) and isinstance(ver, int):
-                principal = await run_in_threadpool(self._from_session, uid, ver)
+                principal = await self._from_session(uid, ver)
                 if principal is None:
                     sess.pop("uid", None)  # a disabled user or an old password: sign in again
                     sess.pop("ver", None)

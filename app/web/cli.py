@@ -77,6 +77,16 @@ def serve(
     host: Annotated[str, typer.Option(help="Bind address.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
     workers: Annotated[int, typer.Option(help="Embedded queue worker threads (0: none).")] = 2,
+    web_processes: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            max=64,
+            help="Web server processes (uvicorn workers). With more than one, the queue worker "
+            "threads run in the supervising process; the sign-in throttle and the per-user "
+            "write rate limit then count per process.",
+        ),
+    ] = 1,
     recover: Annotated[
         bool,
         typer.Option(
@@ -108,8 +118,40 @@ def serve(
             f"{', '.join(settings.allowed_host_list)} (DRIFTGUARD_ALLOWED_HOSTS).",
             err=True,
         )
-    app = create_app(embedded_workers=workers, recover_orphans=recover and workers > 0)
-    uvicorn.run(app, host=host, port=port)
+    if web_processes == 1:
+        app = create_app(embedded_workers=workers, recover_orphans=recover and workers > 0)
+        uvicorn.run(app, host=host, port=port)
+        return
+    _serve_processes(host, port, web_processes, workers, recover)
+
+
+def _serve_processes(host: str, port: int, processes: int, workers: int, recover: bool) -> None:
+    """``processes`` uvicorn worker processes (each its own :func:`create_app`, no queue
+    consumer) under uvicorn's supervisor, with the queue consumer's ``workers`` threads in
+    this supervising process: one Python process is bound to one core by its GIL
+    (``benchmarks/load_api.py``)."""
+    import uvicorn
+
+    from app.jobs.queue import make_consumer
+    from app.jobs.recovery import recover_orphaned_runs
+    from app.settings import get_settings
+    from app.web.runtime import make_runtime
+
+    runtime = make_runtime(get_settings())
+    consumer = None
+    try:
+        if workers > 0:
+            if recover:
+                recover_orphaned_runs(runtime.jobs)
+            consumer = make_consumer(runtime.jobs.huey, workers=workers, embedded=True)
+            consumer.start()
+        uvicorn.run(
+            "app.web.app:create_web_app", factory=True, host=host, port=port, workers=processes
+        )
+    finally:
+        if consumer is not None:
+            consumer.stop(graceful=True)
+        runtime.close()
 
 
 @cli.command()

@@ -4,11 +4,16 @@
 ``SettingsDep`` — the app's :class:`~app.settings.Settings`; ``JobsDep`` — the
 :class:`~app.jobs.system.JobSystem`; ``CurrentUser`` — who is asking (authenticated and
 role-checked by :mod:`app.web.auth` before any route runs).
+
+Every dependency here is ``async def``: none does blocking I/O (a session opens its database
+connection only when a route's query runs, in the route's thread), and FastAPI runs a plain
+``def`` dependency in the thread pool — a hop each, which under 50 concurrent clients cost more
+than the queries themselves (``benchmarks/load_api.py``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -26,20 +31,21 @@ def get_runtime(request: Request) -> WebRuntime:
     return request.app.state.runtime
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    """One session per request."""
-    with get_runtime(request).session_factory() as session:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """One session per request (closed on the event loop afterwards: closing returns the
+    connection to the pool with a rollback, which never waits on a lock)."""
+    with request.app.state.runtime.session_factory() as session:
         yield session
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     """The app's settings."""
-    return get_runtime(request).settings
+    return request.app.state.runtime.settings
 
 
-def get_jobs(request: Request) -> JobSystem:
+async def get_jobs(request: Request) -> JobSystem:
     """The app's job system (queue)."""
-    return get_runtime(request).jobs
+    return request.app.state.runtime.jobs
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,7 @@ class User:
     anonymous: bool = False
 
 
-def get_current_user(request: Request) -> User:
+async def get_current_user(request: Request) -> User:
     """The request's authenticated principal (:mod:`app.web.auth` has checked its role);
     anonymous only on a public route."""
     p = getattr(request.state, "principal", None)
@@ -68,7 +74,7 @@ class Pagination:
     offset: int
 
 
-def get_pagination(
+async def get_pagination(
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE_SIZE, description="page size")] = 50,
     offset: Annotated[int, Query(ge=0, le=2**63 - 1, description="rows to skip")] = 0,
 ) -> Pagination:

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import Engine
+from sqlalchemy import Engine, make_url
 from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import StaticPool
 
 from app.jobs.queue import make_huey
 from app.jobs.system import JobSystem, make_job_system
@@ -25,10 +26,18 @@ class WebRuntime:
     engine: Engine
     session_factory: sessionmaker[Session]
     jobs: JobSystem
+    #: Sessions for the short reads the event loop makes itself (who a request is): one
+    #: connection of its own, used only by the loop's thread, so a read there never waits for
+    #: the routes' pool — which the loop itself refills when it closes their sessions (a
+    #: shared pool deadlocks under load). None for an in-memory SQLite database (one per
+    #: connection: the reads then go through the thread pool on ``session_factory``).
+    loop_session_factory: sessionmaker[Session] | None = None
 
     def close(self) -> None:
-        """Dispose of the engine's connections."""
+        """Dispose of the engines' connections."""
         self.engine.dispose()
+        if self.loop_session_factory is not None:
+            self.loop_session_factory.kw["bind"].dispose()
 
 
 def make_runtime(settings: Settings, *, immediate_queue: bool = False) -> WebRuntime:
@@ -40,4 +49,20 @@ def make_runtime(settings: Settings, *, immediate_queue: bool = False) -> WebRun
         factory,
         headline_mc_runs=settings.headline_mc_runs,
     )
-    return WebRuntime(settings=settings, engine=engine, session_factory=factory, jobs=jobs)
+    return WebRuntime(
+        settings=settings,
+        engine=engine,
+        session_factory=factory,
+        jobs=jobs,
+        loop_session_factory=_loop_sessions(settings.database_url),
+    )
+
+
+def _loop_sessions(url: str) -> sessionmaker[Session] | None:
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite":
+        return make_session_factory(make_engine(parsed, poolclass=StaticPool))
+    if parsed.database in (None, "", ":memory:") or parsed.query.get("mode") == "memory":
+        return None
+    engine = make_engine(parsed, poolclass=StaticPool, connect_args={"check_same_thread": False})
+    return make_session_factory(engine)

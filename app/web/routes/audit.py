@@ -7,16 +7,17 @@ import io
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query
+from fastapi import Query
 from fastapi.responses import Response
 from pydantic import BaseModel
 from sqlalchemy import func, select
 
 from app.storage.models import AuditRow
 from app.web.deps import PageDep, SessionDep
+from app.web.routing import one_hop_router
 from app.web.schemas import PageOut
 
-router = APIRouter(tags=["audit"])
+router = one_hop_router(tags=["audit"])
 
 ActionQuery = Annotated[
     str | None,

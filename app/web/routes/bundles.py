@@ -6,7 +6,7 @@ import tempfile
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, UploadFile
+from fastapi import File, Form, UploadFile
 from fastapi.responses import Response
 
 from app.bundles import read_case, write_bundle, write_case
@@ -16,9 +16,10 @@ from app.jobs.recordings import run_to_bundle
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import CampaignOut, RunOut, UploadOut
 
-router = APIRouter(tags=["bundles"])
+router = one_hop_router(tags=["bundles"])
 
 #: Largest bundle upload (the zip as sent), bytes.
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024

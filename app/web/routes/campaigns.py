@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import Query, Response, status
 
 from app.analysis.iso15066 import LIMIT_TABLE
 from app.analysis.validity import verdict_view
@@ -16,6 +16,7 @@ from app.storage.models import RUN_STATUSES
 from app.web import summaries
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import (
     CampaignIn,
     CampaignOut,
@@ -32,7 +33,7 @@ CampaignStatusQuery = Annotated[
     Query(alias="status"),
 ]
 
-router = APIRouter(prefix="/campaigns", tags=["campaigns"])
+router = one_hop_router(prefix="/campaigns", tags=["campaigns"])
 
 
 @router.post("", response_model=CampaignOut, status_code=status.HTTP_201_CREATED)

@@ -6,16 +6,17 @@ import tempfile
 from pathlib import Path
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, File, Form, Query, UploadFile
+from fastapi import File, Form, Query, UploadFile
 
 from app.analysis.calibration_fit import load_calibration_csv
 from app.devices.stored_config import DeviceConfigError, validate_device
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, PageDep, SessionDep, SettingsDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import CalibrationIn, CalibrationOut, DeviceIn, DeviceOut, PageOut
 
-router = APIRouter(tags=["devices"])
+router = one_hop_router(tags=["devices"])
 
 #: Largest calibration CSV accepted (bytes).
 MAX_CALIBRATION_CSV_BYTES = 5 * 1024 * 1024

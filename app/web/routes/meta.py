@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from fastapi import Request
 from sqlalchemy.engine import make_url
 
 from app import __version__
 from app.web.auth import principal_of
 from app.web.deps import JobsDep, SettingsDep
+from app.web.routing import one_hop_router
 from app.web.schemas import HealthOut, MeOut
 
-router = APIRouter(tags=["meta"])
+router = one_hop_router(tags=["meta"])
 
 
 @router.get("/health", response_model=HealthOut)

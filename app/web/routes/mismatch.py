@@ -13,15 +13,16 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response
+from fastapi import Query, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.jobs import mismatch as mj
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 
-router = APIRouter(tags=["mismatch"])
+router = one_hop_router(tags=["mismatch"])
 
 
 class MismatchIn(BaseModel):

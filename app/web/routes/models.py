@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
 from fastapi.responses import Response
 
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import AcceptedOut, ModelOut, PageOut, TrainModelIn
 
-router = APIRouter(prefix="/models", tags=["models"])
+router = one_hop_router(prefix="/models", tags=["models"])
 
 
 @router.get("", response_model=PageOut[ModelOut])

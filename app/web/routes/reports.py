@@ -7,13 +7,13 @@ of :mod:`app.web.summaries`); the renderer is pure. An unknown id answers 404 pr
 
 from __future__ import annotations
 
-from fastapi import APIRouter
 from fastapi.responses import Response
 
 from app.reports import campaign_report_pdf, run_report_pdf
 from app.web.deps import CurrentUser, SessionDep
+from app.web.routing import one_hop_router
 
-router = APIRouter(tags=["reports"])
+router = one_hop_router(tags=["reports"])
 
 _PDF = {200: {"content": {"application/pdf": {}}, "description": "the report as PDF"}}
 

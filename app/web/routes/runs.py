@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query
+from fastapi import Query
 
 from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
@@ -12,12 +12,13 @@ from app.storage import repository as repo
 from app.storage.models import RUN_STATUSES
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import PageOut, RunOut
 
 #: ``?status=`` filters: one of the known values, else a 422 naming ``query.status``
 RunStatusQuery = Annotated[Literal[RUN_STATUSES] | None, Query(alias="status")]  # type: ignore[valid-type]
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = one_hop_router(prefix="/runs", tags=["runs"])
 
 
 @router.get("", response_model=PageOut[RunOut])

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from typing import Annotated
 
 import numpy as np
-from fastapi import APIRouter, Query
+from fastapi import Query
 from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session
 
@@ -17,9 +17,10 @@ from app.storage.records import Run
 from app.web.deps import CurrentUser, SessionDep
 from app.web.downsample import downsample
 from app.web.problems import ApiProblem
+from app.web.routing import one_hop_router
 from app.web.schemas import SeriesInfoOut, SeriesOut
 
-router = APIRouter(prefix="/runs/{run_id}/series", tags=["series"])
+router = one_hop_router(prefix="/runs/{run_id}/series", tags=["series"])
 
 #: Largest point budget a client may ask for.
 MAX_POINTS_LIMIT = 100_000
