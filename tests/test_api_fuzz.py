@@ -5,6 +5,8 @@ Every operation gets ``DRIFTGUARD_API_FUZZ_EXAMPLES`` generated requests (defaul
 requests over the API in all), sent through the ASGI app with an admin token, on a store that
 holds one finished campaign. The queue is an in-memory one that nothing consumes (a generated
 campaign is stored and queued, never run) and the PDF reports (seconds each) are left out.
+Then the same checks over linked sequences of calls (stateful, ``as_state_machine``:
+``DRIFTGUARD_API_STATEFUL_EXAMPLES`` sequences of up to 8 calls).
 """
 
 from __future__ import annotations
@@ -113,3 +115,45 @@ def test_an_integer_beyond_64_bits_is_bad_input_not_a_crash(api):
         ):
             r = c.get(url)
             assert r.status_code in (404, 422), (url, r.status_code, r.text)
+
+
+STATEFUL_EXAMPLES = int(os.environ.get("DRIFTGUARD_API_STATEFUL_EXAMPLES", "40"))
+
+
+def test_linked_sequences_of_requests_never_break_the_api(api, api_schema):
+    """Stateful: schemathesis links operations by the resources they create and name (a
+    campaign, a device, a calibration, a run…) and sends sequences of up to 8 linked calls,
+    each answer checked as above. Besides no failure, the sequences must really reach created
+    resources: a share of the calls on ``{…_id}`` paths answer 2xx."""
+    _, token = api
+    headers = {"Authorization": f"Bearer {token}"}
+    calls: list[tuple[str, str, int]] = []
+
+    class Machine(api_schema.as_state_machine()):
+        def get_call_kwargs(self, case):
+            return {"headers": headers}
+
+        def validate_response(self, response, case, **_kw):
+            case.validate_response(response, checks=CHECKS)
+
+        def after_call(self, response, case):
+            calls.append((case.method, case.path, response.status_code))
+
+    Machine.run(
+        settings=settings(
+            max_examples=STATEFUL_EXAMPLES,
+            stateful_step_count=8,
+            deadline=None,
+            derandomize=True,
+            suppress_health_check=list(HealthCheck),
+            database=None,
+        )
+    )
+    on_resources = [code for _, path, code in calls if "{" in path]
+    print(
+        f"schemathesis stateful: {len(calls)} requests, {len(on_resources)} on resources, "
+        f"{sum(200 <= c < 300 for c in on_resources)} of them 2xx"
+    )
+    assert all(code < 500 for _, _, code in calls)
+    assert len(calls) >= STATEFUL_EXAMPLES
+    assert sum(200 <= c < 300 for c in on_resources) >= 10

@@ -109,6 +109,8 @@ def _assert_kept_data(res: ExecutorResult) -> None:
         ("fault drop", "connection_lost", 1),
         ("fault corrupt size", "connection_lost", 1),
         ("fault protective_stop", "protective_stop", 1),
+        ("fault clock_jump 1.0", "clock_jump", 1),
+        ("fault clock_jump -0.5", "clock_jump", 1),
     ],
 )
 def test_robot_side_faults_stop_motion(fault: str, reason: str, detect_cycles: int) -> None:
@@ -126,6 +128,14 @@ def test_robot_side_faults_stop_motion(fault: str, reason: str, detect_cycles: i
         if reason == "protective_stop":
             assert res.safety_mode[-1] == 3
             _assert_kept_data(res)
+        if reason == "clock_jump":
+            assert "robot timestamp moved" in res.message
+            # stamps stay increasing (the jump taken out, and kept in run.json)
+            assert np.all(np.diff(res.timestamp_s) > 0)
+            [jump] = res.clock_jumps
+            assert abs(jump["jump_s"] - float(fault.split()[-1])) < 3 * CYCLE_S
+            _assert_kept_data(res)
+            assert res.to_bundle().meta.extra["clock_jumps"] == res.clock_jumps
 
 
 def test_q_window_stops_motion() -> None:
@@ -192,6 +202,26 @@ def test_sensor_stall_stops_motion() -> None:
         injector.start()
         res = _run(robot, sensor)
         assert res.stop_reason == "sensor_stalled"
+        detect = math.ceil(stall_s / CYCLE_S) + 1
+        assert injector.cycles_to_rest() <= detect + BRAKE_CYCLES + SLACK_CYCLES
+        _assert_kept_data(res)
+
+
+def test_sensor_unplugged_mid_run_stops_motion() -> None:
+    """The bridge's USB serial goes away (the pty closes) for 1 s: the reader sees no samples,
+    the run stops as a stalled sensor within the stall timeout, and what was read is kept."""
+    with contextlib.ExitStack() as stack:
+        bridge = stack.enter_context(FakeBridge())
+        robot = stack.enter_context(make_robot(FakeURRobotConfig(fake_bridge=False)))
+        stall_s = 0.1
+        sensor = stack.enter_context(
+            make_sensor(FDC2214SerialConfig(bridge.port_path, stall_timeout_s=stall_s))
+        )
+        assert isinstance(robot, FakeURRobot)
+        injector = FaultInjector(robot, lambda: bridge.unplug(down_s=1.0))
+        injector.start()
+        res = _run(robot, sensor)
+        assert res.stop_reason == "sensor_stalled", res.message
         detect = math.ceil(stall_s / CYCLE_S) + 1
         assert injector.cycles_to_rest() <= detect + BRAKE_CYCLES + SLACK_CYCLES
         _assert_kept_data(res)

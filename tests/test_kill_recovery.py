@@ -11,6 +11,10 @@ last restart it must finish every campaign on its own within a bounded time. Che
   running — every campaign ends ``done`` or ``failed``;
 - every ``done`` run kept its recording: the channels it was stored with, each with its
   samples (what was committed is never lost);
+- after every restart that found work left (every other kill comes 0.05–0.6 s after a new
+  campaign was queued, so it lands mid-campaign), that work moved on — a run done or a
+  campaign in its next status — within 10 s of the new process's start;
+- every interrupted simulated run was re-queued by itself, once (a copy names it).
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ class Server:
         self.base = f"http://127.0.0.1:{self.port}"
         self.log_path = data / "server.log"
         self.proc: subprocess.Popen | None = None
+        self.extra_args: list[str] = []
         self.env = {**os.environ, "DRIFTGUARD_DATA_DIR": str(data)}
         self.env.pop("DRIFTGUARD_DATABASE_URL", None)
         self.env.pop("DRIFTGUARD_QUEUE_URL", None)
@@ -62,8 +67,10 @@ class Server:
 
     def start(self) -> None:
         log = self.log_path.open("a")
+        self.spawned_at = time.monotonic()
         cmd = [sys.executable, "-c", "from app.cli import main; main()", "serve"]
         cmd += ["--host", "127.0.0.1", "--port", str(self.port), "--workers", "2"]
+        cmd += self.extra_args
         self.proc = subprocess.Popen(
             cmd,
             env=self.env,
@@ -128,18 +135,61 @@ def _campaign(server: Server, i: int) -> int:
     return cid
 
 
+#: The issue's bound (s): after a restart, the remaining runs go on within this.
+RESUME_WITHIN_S = 10.0
+
+
+FINAL_CAMPAIGN = ("done", "failed", "cancelled")
+
+
+def _work(db_path: Path) -> tuple[int, dict[int, str]]:
+    """(runs done, {campaign id: status} of the campaigns not yet finished)."""
+    db = sqlite3.connect(db_path, timeout=10)
+    try:
+        done = db.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone()[0]
+        active = dict(
+            db.execute(
+                "SELECT id, status FROM campaigns WHERE status NOT IN (?, ?, ?)", FINAL_CAMPAIGN
+            ).fetchall()
+        )
+        return int(done), active
+    finally:
+        db.close()
+
+
+def _resume_delay(db_path: Path, at_kill: tuple[int, dict[int, str]], t0: float) -> float:
+    """Seconds from ``t0`` (the new process started) until the work left at the kill moves
+    on: one more run done, or an unfinished campaign in another status (a next stage, or
+    finished); ``RESUME_WITHIN_S`` + 1 when nothing moved in time."""
+    done0, active0 = at_kill
+    while time.monotonic() - t0 < RESUME_WITHIN_S + 1.0:
+        done, active = _work(db_path)
+        if done > done0 or any(active.get(c) != st for c, st in active0.items()):
+            return time.monotonic() - t0
+        time.sleep(0.1)
+    return RESUME_WITHIN_S + 1.0
+
+
 def test_killed_server_loses_nothing_and_leaves_nothing_stuck(tmp_path):
     rng = random.Random(20261219)
     server = Server(tmp_path)
     server.start()
     campaigns = [_campaign(server, i) for i in range(3)]
+    delays: list[float] = []  # new process started → the work left at the kill moves on, s
     try:
         for k in range(KILLS):
-            if k % 7 == 3:  # more work arrives between crashes
+            if k % 2 == 1:  # more work arrives between crashes, and is in flight at the kill
                 campaigns.append(_campaign(server, len(campaigns)))
-            time.sleep(rng.uniform(0.05, 2.5))
+                time.sleep(rng.uniform(0.05, 0.6))
+            else:
+                time.sleep(rng.uniform(0.05, 2.5))
             server.kill()
+            at_kill = _work(tmp_path / "driftguard.sqlite3")
             server.start()
+            if at_kill[1]:  # work was left: it must go on, and soon
+                delays.append(
+                    _resume_delay(tmp_path / "driftguard.sqlite3", at_kill, server.spawned_at)
+                )
         deadline = time.monotonic() + FINISH_TIMEOUT_S
         while True:
             states = {cid: server.api("GET", f"/campaigns/{cid}").json() for cid in campaigns}
@@ -168,7 +218,19 @@ def test_killed_server_loses_nothing_and_leaves_nothing_stuck(tmp_path):
         outcome = dict(
             db.execute("SELECT status, COUNT(*) FROM campaigns GROUP BY status").fetchall()
         )
-        print(f"{KILLS} kills, {len(campaigns)} campaigns {outcome}, runs {status}")
+        print(
+            f"{KILLS} kills, {len(campaigns)} campaigns {outcome}, runs {status}; work resumed "
+            f"after {len(delays)} restarts, at most {max(delays, default=0):.1f} s after the "
+            "new process started"
+        )
+        assert delays and max(delays) <= RESUME_WITHIN_S, delays
+        # every interrupted simulated run was re-queued by itself once (a copy names it)
+        unretried = db.execute(
+            "SELECT r.id FROM runs r WHERE r.status = 'interrupted' AND r.physical = 0"
+            " AND json_extract(r.conditions, '$.requeued_by') IS NULL AND NOT EXISTS ("
+            " SELECT 1 FROM runs c WHERE json_extract(c.conditions, '$.requeue_of') = r.id)"
+        ).fetchall()
+        assert unretried == [], unretried
         assert status.get("done", 0) >= 8 * len(campaigns) // 2, status
         done = [r[0] for r in db.execute("SELECT id FROM runs WHERE status = 'done'")]
         for run_id in done:

@@ -8,6 +8,7 @@ import pytest
 from fastapi.testclient import TestClient
 from huey import MemoryHuey
 from huey.exceptions import TaskLockedException
+from sqlalchemy import text
 
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
@@ -80,6 +81,53 @@ def _drain(huey) -> None:
     """Execute queued tasks as a worker would, until none is left."""
     while (task := huey.dequeue()) is not None:
         huey.execute(task)
+
+
+def test_an_interrupted_simulated_run_is_run_again_once_by_itself(factory) -> None:
+    """A worker died mid-run of a queued campaign: the simulated run is interrupted and a copy
+    re-queued at the next start (marked so), the campaign finishes ``done``; a copy
+    interrupted in turn is not re-queued again."""
+    system = make_job_system(MemoryHuey(immediate=False), factory)
+    with factory() as s:
+        cid = cj.create_campaign(s, REQ).id
+    cj.queue_campaign(system, cid)
+    system.huey.flush()  # the worker took the task …
+    with factory() as s:
+        first = repo.list_runs(s, campaign_id=cid).items[0]
+        repo.start_run(s, first.id)  # … started the first run and died
+    recovery = recover_orphaned_runs(system)
+    assert recovery.interrupted_run_ids == (first.id,)
+    [(old, new)] = recovery.retried_runs
+    assert old == first.id
+    with factory() as s:
+        copy = repo.get_run(s, new)
+        assert copy.conditions["requeue_of"] == first.id
+        assert copy.conditions["requeued_by"] == "recovery"
+        assert f"the copy is run {new}" in repo.get_run(s, first.id).log
+        repo.start_run(s, new)  # and the worker died again, in the copy
+    again = recover_orphaned_runs(system)
+    assert again.interrupted_run_ids == (new,) and again.retried_runs == ()
+    cj.requeue(system, cid, [new])  # a person may re-queue it
+    _drain(system.huey)
+    with factory() as s:
+        latest = cj.latest_attempts(cj.all_runs(s, cid))
+        assert [r.status for r in latest] == ["done", "done"]
+        assert repo.get_campaign(s, cid).status == "done"
+
+
+def test_an_interrupted_physical_run_is_never_run_again_by_itself(factory) -> None:
+    system = make_job_system(MemoryHuey(immediate=False), factory)
+    with factory() as s:
+        cid = cj.create_campaign(s, REQ).id
+    cj.queue_campaign(system, cid)
+    system.huey.flush()
+    with factory() as s:
+        first = repo.list_runs(s, campaign_id=cid).items[0]
+        repo.start_run(s, first.id)
+        s.execute(text("UPDATE runs SET physical = 1 WHERE id = :i"), {"i": first.id})
+        s.commit()
+    recovery = recover_orphaned_runs(system)
+    assert recovery.interrupted_run_ids == (first.id,) and recovery.retried_runs == ()
 
 
 def test_queued_runs_whose_task_was_lost_are_queued_again_and_complete(factory) -> None:

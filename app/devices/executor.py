@@ -15,12 +15,19 @@ Each robot cycle (paced by the robot's state stream) the executor
 After the current-threshold stop it keeps recording the hold for ``hold_s`` while commanding
 ``stopj``, then ends. A fail-safe stop (``stop_reason`` ``state_timeout``, ``connection_lost``,
 ``protective_stop``, ``q_window``, ``bad_command``, ``sensor_stalled``, ``operator_stop``,
-``max_duration``) commands ``stopj`` at ``fault_decel_rad_s2`` at once and records on for
-``after_fault_record_s`` (when state still arrives); every run keeps all its data.
+``max_duration``, ``clock_jump``) commands ``stopj`` at ``fault_decel_rad_s2`` at once and
+records on for ``after_fault_record_s`` (when state still arrives); every run keeps all its
+data.
 
 Timing: a *deadline miss* is a cycle whose processing (state arrival → command sent) took longer
 than the cycle, or a robot state that never reached the loop (a gap in the robot's timestamps).
 Jitter is the deviation of the state inter-arrival time (host clock) from the cycle.
+
+Clock: the run's time is the robot's timestamp (the controller's integrator and the velocity
+net's time input run on it). A timestamp that does not advance, or advances more than
+:data:`CLOCK_JUMP_TOLERANCE_S` beyond the host time that passed between the two states, is a
+``clock_jump``: the time inputs can no longer be trusted, so the run stops. (Late or bunched
+packages move the host gap, not the robot's: they never trip it.)
 """
 
 from __future__ import annotations
@@ -66,8 +73,14 @@ STOP_REASONS = (
     "sensor_stalled",
     "operator_stop",
     "max_duration",
+    "clock_jump",
 )
 """Values of :attr:`ExecutorResult.stop_reason` (None: the run ended without a stop)."""
+
+#: How far (s) the robot's timestamps may run ahead of the host time that passed between two
+#: states before the run stops as ``clock_jump`` (6 CB3 cycles; packages a slow host reads in a
+#: bunch run ahead by at most a cycle each).
+CLOCK_JUMP_TOLERANCE_S = 0.05
 
 ControllerFactory = Callable[
     [RunSpec, float, VelocityPredictor | None, PIDGains | None], BatchedController
@@ -166,6 +179,10 @@ class ExecutorResult:
     sensor_stats: dict[str, Any] = field(default_factory=dict)
     message: str = ""
     realtime: dict[str, Any] | None = None
+    #: Robot-clock jumps met during the run: ``{"cycle": index of the first state after it,
+    #: "jump_s": how far the stamps jumped}``; ``timestamp_s`` from there on is the robot's
+    #: stamp minus every jump so far (the host clock's account of the time that passed).
+    clock_jumps: list[dict[str, float]] = field(default_factory=list)
 
     @property
     def controller_stop_time_s(self) -> float | None:
@@ -228,6 +245,8 @@ class ExecutorResult:
         }
         if self.message:
             extra["stop_message"] = self.message
+        if self.clock_jumps:
+            extra["clock_jumps"] = self.clock_jumps
         return bundle_from_arrays(
             t_s=self.timestamp_s,
             q=self.q_rad,
@@ -369,15 +388,37 @@ class RunExecutor:
         n_clamped = 0
         misses = 0
         prev_ts = state.timestamp_s
+        prev_recv = t_recv
+        first = True
+        clock_correction_s = 0.0  # subtracted from the robot's stamps after a clock jump
+        clock_jumps: list[dict[str, float]] = []  # cycle index, jump (s)
         try:
             while True:
-                t = state.timestamp_s - t0
-                gap = state.timestamp_s - prev_ts
+                ts_robot = state.timestamp_s - clock_correction_s
+                gap = ts_robot - prev_ts
+                host_gap = t_recv - prev_recv
+                jumped = not first and (gap <= 0.0 or gap - host_gap > CLOCK_JUMP_TOLERANCE_S)
+                reason = None
+                if jumped:
+                    # the stamps go on from where the host clock says they should be; the jump
+                    # is kept (run.json "clock_jumps") so the raw stamps can be rebuilt
+                    expected = max(1, round(host_gap / cycle)) * cycle
+                    jump_s = gap - expected
+                    clock_correction_s += jump_s
+                    ts_robot -= jump_s
+                    clock_jumps.append({"cycle": len(log_.cols["t_s"]), "jump_s": float(jump_s)})
+                    if stop_reason is None:
+                        reason = "clock_jump"
+                        message = (
+                            f"robot timestamp moved {gap * 1e3:+.1f} ms while the host clock "
+                            f"moved {host_gap * 1e3:.1f} ms"
+                        )
+                    gap = ts_robot - prev_ts
+                t = ts_robot - t0
                 if gap > 1.5 * cycle:
                     misses += max(1, round(gap / cycle) - 1)
-                prev_ts = state.timestamp_s
-                reason = None
-                if stop_reason is None:
+                prev_ts, prev_recv, first = ts_robot, t_recv, False
+                if stop_reason is None and reason is None:
                     reason = robot.check_state(state)
                     if reason is None and self._operator_stop():
                         reason = "operator_stop"
@@ -417,7 +458,7 @@ class RunExecutor:
                 log_.sensor_t.append(ts)
                 log_.sensor_raw.append(raw)
                 log_.cycle(
-                    t_s=t, timestamp_s=state.timestamp_s, host_time_s=t_recv,
+                    t_s=t, timestamp_s=ts_robot, host_time_s=t_recv,
                     q=state.q_rad, qd=state.qd_rad_s, current=state.current_a,
                     robot_mode=state.robot_mode, safety_mode=state.safety_mode,
                     meas=float(out["current_meas_a"][0]), filt=float(out["current_filt_a"][0]),
@@ -443,7 +484,9 @@ class RunExecutor:
         except BaseException:
             self._safe_stop(s.fault_decel_rad_s2)
             raise
-        return self._result(log_, ctrl, t0, stop_reason, stop_time, misses, n_clamped, message)
+        result = self._result(log_, ctrl, t0, stop_reason, stop_time, misses, n_clamped, message)
+        result.clock_jumps = clock_jumps
+        return result
 
     def _result(
         self,

@@ -28,7 +28,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -662,21 +662,27 @@ def cancel_run(system: JobSystem, run_id: int) -> Run:
 REQUEUEABLE = ("failed", "interrupted", "cancelled")
 
 
-def _copy_spec(run: Run) -> RunSpec:
+def _copy_spec(run: Run, marks: Mapping[str, Any] | None = None) -> RunSpec:
     return RunSpec(
         speed_deg_s=run.speed_deg_s,
         drift_ma_s=run.drift_ma_s,
         compensation=run.compensation,
         repetition=run.repetition,
-        conditions={**run.conditions, "requeue_of": run.id},
+        conditions={**run.conditions, "requeue_of": run.id, **(marks or {})},
         physical=run.physical,
         device_cell_id=run.device_cell_id,
     )
 
 
-def requeue(system: JobSystem, campaign_id: int, run_ids: Sequence[int] | None = None) -> list[Run]:
+def requeue(
+    system: JobSystem,
+    campaign_id: int,
+    run_ids: Sequence[int] | None = None,
+    marks: Mapping[str, Any] | None = None,
+) -> list[Run]:
     """Re-queue failed / interrupted / cancelled runs (all of the campaign's, or ``run_ids``)
-    as new runs, and resume the campaign if it had stopped. Returns the new runs."""
+    as new runs, and resume the campaign if it had stopped. Returns the new runs. ``marks``:
+    extra condition keys of the copies (e.g. who re-queued them)."""
     with system.session_factory() as s:
         campaign = repo.get_campaign(s, campaign_id)
         if campaign.status in ("cancelling", "created"):
@@ -691,7 +697,9 @@ def requeue(system: JobSystem, campaign_id: int, run_ids: Sequence[int] | None =
                 if known[rid].status not in REQUEUEABLE:
                     raise CampaignStateError(f"run {rid} is {known[rid].status!r}")
         old = [r for r in latest if r.status in REQUEUEABLE and (wanted is None or r.id in wanted)]
-        new_runs = repo.create_runs(s, campaign_id, [_copy_spec(r) for r in old]) if old else []
+        new_runs = (
+            repo.create_runs(s, campaign_id, [_copy_spec(r, marks) for r in old]) if old else []
+        )
         stages = stages_of(campaign)
         resume_at = None
         if campaign.status in ("failed", "cancelled"):

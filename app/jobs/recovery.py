@@ -16,7 +16,10 @@ not a retry), re-enqueues a training stage whose task is gone and every campaign
 headline D*, the twin breach search) left ``queued`` or ``running`` without a task (they
 compute from stored data only, so running one again is safe), and advances every active
 campaign (one whose stage has nothing left to do moves on or fails, instead of staying
-``running``). Only call it where no other worker can be executing runs of the same
+``running``). An interrupted *simulated* run is re-queued once, by itself (the twin is
+seeded: the copy repeats it; its conditions say ``"requeued_by": "recovery"``, and a copy that
+is interrupted in turn is not re-queued again); a physical run never is — a person decides
+whether the arm runs again. Only call it where no other worker can be executing runs of the same
 database: ``driftguard serve`` (its embedded worker is the only one) does by default;
 ``driftguard worker --recover`` does when asked.
 """
@@ -53,7 +56,15 @@ class Recovery:
     #: (campaign id, config key) of background analyses (headline D*, breach search) left
     #: ``queued`` or ``running`` with no task to carry them, queued again
     requeued_analyses: tuple[tuple[int, str], ...] = ()
+    #: (interrupted simulated run, its re-queued copy)
+    retried_runs: tuple[tuple[int, int], ...] = ()
 
+
+RETRY_MARK = {"requeued_by": "recovery"}
+RETRY_MESSAGE = (
+    "re-queued by itself when a worker started: a simulated run interrupted by its worker's "
+    "stop (the seeded twin repeats it); the copy is run {new}"
+)
 
 LOST_TASK_MESSAGE = (
     "queued again when a worker started: no queued task carried this run (a worker took it "
@@ -166,6 +177,7 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
             offset += len(page.items)
             if not page.items or offset >= page.total:
                 break
+        retry: dict[int, list[int]] = {}
         for run in running:
             try:
                 repo.interrupt_run(s, run.id, ORPHAN_MESSAGE)
@@ -173,25 +185,47 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
                 continue
             repo.append_run_log(s, run.id, ORPHAN_MESSAGE)
             interrupted.append(run.id)
+            if not run.physical and run.conditions.get("requeued_by") != "recovery":
+                retry.setdefault(run.campaign_id, []).append(run.id)
             campaigns.add(run.campaign_id)
             if run.device_cell_id:
                 cells.add(run.device_cell_id)
         robots = repo.list_devices(s, kind="robot", limit=500, offset=0).items
         cells.update(f"robot-{d.id}" for d in robots)
     released = system.huey.flush_locks(*(f"cell:{c}" for c in sorted(cells)))
+    retried = _retry_simulated(system, retry)
     requeued, retrained, active = _requeue_lost_work(system)
     analyses = _requeue_lost_analyses(system)
     for cid in sorted(campaigns | set(active)):
         campaign_jobs.advance_campaign(system, cid)
     if interrupted or released or requeued or retrained or analyses:
-        log.warning("recovered %d orphaned run(s) %s; released lock(s) %s; queued again "
-                    "%d run(s) %s, training of campaign(s) %s and analyses %s whose task was "
-                    "lost", len(interrupted), interrupted, sorted(released), len(requeued),
-                    requeued, retrained, analyses)  # fmt: skip
+        log.warning("recovered %d orphaned run(s) %s (simulated ones re-queued: %s); released "
+                    "lock(s) %s; queued again %d run(s) %s, training of campaign(s) %s and "
+                    "analyses %s whose task was lost", len(interrupted), interrupted, retried,
+                    sorted(released), len(requeued), requeued, retrained,
+                    analyses)  # fmt: skip
     return Recovery(
         tuple(interrupted),
         tuple(sorted(released)),
         tuple(requeued),
         tuple(retrained),
         tuple(analyses),
+        tuple(retried),
     )
+
+
+def _retry_simulated(system: JobSystem, by_campaign: dict[int, list[int]]) -> list[tuple[int, int]]:
+    """Re-queue each campaign's interrupted simulated runs once; (old id, new id) pairs."""
+    pairs: list[tuple[int, int]] = []
+    for cid, run_ids in sorted(by_campaign.items()):
+        try:
+            new = campaign_jobs.requeue(system, cid, run_ids, marks=RETRY_MARK)
+        except campaign_jobs.CampaignStateError as exc:  # cancelled meanwhile: leave it
+            log.warning("campaign %d: interrupted runs not re-queued: %s", cid, exc)
+            continue
+        with system.session_factory() as s:
+            for r in new:
+                old = int(r.conditions["requeue_of"])
+                repo.append_run_log(s, old, RETRY_MESSAGE.format(new=r.id))
+                pairs.append((old, r.id))
+    return pairs

@@ -77,7 +77,21 @@ async def _api_problem(request: Request, exc: ApiProblem) -> JSONResponse:
     return problem_response(request, exc.status, exc.slug, exc.title, exc.detail, **exc.extensions)
 
 
+#: FastAPI's answer to a body it cannot decode at all (e.g. bytes that are not UTF-8 under
+#: ``Content-Type: application/json``), turned into a 422 that says where.
+_UNPARSEABLE_BODY = "There was an error parsing the body"
+
+
 async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400 and str(exc.detail) == _UNPARSEABLE_BODY:
+        ctype = request.headers.get("content-type", "(none)")
+        return problem_response(
+            request,
+            422,
+            "invalid-body",
+            "Body cannot be read",
+            f"body: not readable as {ctype} (JSON must be UTF-8 text; a form must be well-formed)",
+        )
     titles = {404: "Not found", 405: "Method not allowed", 501: "Not implemented"}
     slug = {404: "not-found", 405: "method-not-allowed", 501: "not-implemented"}
     return problem_response(

@@ -128,6 +128,8 @@ class FaultConfig:
         protective_stop: start in protective stop (safety_mode 3).
         corrupt_after_packages: replace the N-th data package (1-based) of every connection with a
             corrupted one of kind ``corrupt_kind`` ("size", "type" or "short").
+        clock_offset_s: added to the ``timestamp`` the controller streams (a clock jump; the
+            plant's own time and :meth:`FakeURController.state` are not moved).
     """
 
     drop_after_s: float | None = None
@@ -136,6 +138,7 @@ class FaultConfig:
     protective_stop: bool = False
     corrupt_after_packages: int | None = None
     corrupt_kind: str = "size"
+    clock_offset_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -858,6 +861,12 @@ class FakeURController:
         with self._lock:
             self._corrupt_request = kind
 
+    def jump_clock(self, offset_s: float) -> None:
+        """Move the streamed ``timestamp`` by ``offset_s`` (s, either way) from now on."""
+        with self._lock:
+            self._faults.clock_offset_s += float(offset_s)
+        log.warning("fault: streamed clock moved by %+.3f s", offset_s)
+
     def clear_faults(self) -> None:
         """Clear every fault (delay, stop sending, protective stop, pending corruption)."""
         with self._lock:
@@ -871,7 +880,8 @@ class FakeURController:
 
     def set_fault(self, kind: str, value: float | str | None = None) -> None:
         """Set a fault by name, as the control port does: "drop", "delay" (value s),
-        "stop_sending" (optional value s), "protective_stop", "corrupt" (optional kind), "clear".
+        "stop_sending" (optional value s), "protective_stop", "corrupt" (optional kind),
+        "clock_jump" (value s), "clear".
         """
         if kind == "drop":
             self.drop_rtde_connections()
@@ -885,6 +895,10 @@ class FakeURController:
             self.trigger_protective_stop()
         elif kind == "corrupt":
             self.corrupt_next_package("size" if value is None else str(value))
+        elif kind == "clock_jump":
+            if value is None:
+                raise ValueError("clock_jump needs a value in s (may be negative)")
+            self.jump_clock(float(value))
         elif kind == "clear":
             self.clear_faults()
         else:
@@ -894,7 +908,8 @@ class FakeURController:
         """Execute one control-port line; returns the reply line (``ok ...`` / ``error ...``).
 
         Commands: ``fault drop``, ``fault delay <s>``, ``fault stop_sending [<s>]``,
-        ``fault protective_stop``, ``fault corrupt [size|type|short]``, ``fault clear``,
+        ``fault protective_stop``, ``fault corrupt [size|type|short]``, ``fault clock_jump <s>``,
+        ``fault clear``,
         ``state`` (JSON of the latest tick), ``ping``, ``help``.
         """
         words = line.strip().split()
@@ -911,6 +926,7 @@ class FakeURController:
                         "fault stop_sending [<s>]",
                         "fault protective_stop",
                         "fault corrupt [size|type|short]",
+                        "fault clock_jump <s>",
                         "fault clear",
                         "state",
                         "ping",
@@ -1158,7 +1174,7 @@ class FakeURController:
                 out[name] = value
         out.update(kin)
         out.update(
-            timestamp=self._tick * dt,
+            timestamp=self._tick * dt + self._faults.clock_offset_s,
             actual_q=q,
             actual_qd=qd,
             actual_current=current,
