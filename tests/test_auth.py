@@ -220,6 +220,11 @@ def test_repeated_failed_sign_ins_are_throttled(client):
     for _ in range(10):
         assert _login(client, "nobody", "not the password").status_code == 401
     assert _login(client, "nobody", "not the password").status_code == 429
+    # the count is the audit log's: another web process of the same store (a second app
+    # here) refuses the same address too, and a fresh process start does not reset it
+    other = create_app(client.app.state.runtime.settings, immediate_queue=True)
+    with TestClient(other) as c2:
+        assert _login(c2, "nobody", "not the password").status_code == 429
     t = LoginThrottle(limit=2, window_s=10.0)
     t.failed("a", now=0.0)
     t.failed("a", now=1.0)

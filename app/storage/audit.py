@@ -21,7 +21,7 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from sqlalchemy import select, text
+from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
@@ -140,3 +140,21 @@ def entries_for(session: Session, subjects: Sequence[str], limit: int = 60) -> l
         return []
     q = select(AuditRow).where(AuditRow.subject.in_(list(subjects)))
     return list(session.scalars(q.order_by(AuditRow.id.desc()).limit(limit)))
+
+
+def failed_sign_ins(session: Session, source: str, since_s: float) -> int:
+    """Failed sign-ins (``login.failed``) from ``source`` after ``since_s`` (Unix s) and after
+    that source's last successful one: what the sign-in throttle counts, the same for every
+    web process of the store."""
+    last_ok = session.scalar(
+        select(func.max(AuditRow.at)).where(
+            AuditRow.action == "login", AuditRow.source == source, AuditRow.at >= since_s
+        )
+    )
+    start = since_s if last_ok is None else max(since_s, float(last_ok))
+    n = session.scalar(
+        select(func.count())
+        .select_from(AuditRow)
+        .where(AuditRow.action == "login.failed", AuditRow.source == source, AuditRow.at > start)
+    )
+    return int(n or 0)

@@ -94,7 +94,7 @@ def create_app(
     )
     app.state.runtime = runtime
     app.state.templates = Jinja2Templates(directory=str(TEMPLATES_DIR))
-    app.state.login_throttle = LoginThrottle()
+    app.state.login_throttle = LoginThrottle(session_factory=runtime.session_factory)
     install_problem_handlers(app)
     install_problem_openapi(app)
     # inside out: the session cookie is read before the principal, both after the host and

@@ -391,13 +391,23 @@ class TokenBucket:
 
 
 class LoginThrottle:
-    """At most ``limit`` failed sign-ins per client address per ``window_s`` seconds."""
+    """At most ``limit`` failed sign-ins per client address per ``window_s`` seconds.
 
-    def __init__(self, limit: int = 10, window_s: float = 300.0) -> None:
+    With ``session_factory`` the count is read from the audit log (every failed sign-in is an
+    entry with its address), so it holds across the web processes of ``serve --web-processes
+    N`` and across restarts; without one, it is kept in this process (``now`` is then any
+    clock; with the log it is Unix time)."""
+
+    def __init__(self, limit: int = 10, window_s: float = 300.0, session_factory=None) -> None:
         self.limit, self.window_s = limit, window_s
+        self.session_factory = session_factory
         self._fails: dict[str, deque[float]] = {}
 
     def blocked(self, client: str, now: float | None = None) -> bool:
+        if self.session_factory is not None:
+            now = time.time() if now is None else now
+            with self.session_factory() as s:
+                return audit.failed_sign_ins(s, client, now - self.window_s) >= self.limit
         now = time.monotonic() if now is None else now
         q = self._fails.get(client)
         while q and now - q[0] > self.window_s:
@@ -405,6 +415,8 @@ class LoginThrottle:
         return bool(q) and len(q) >= self.limit
 
     def failed(self, client: str, now: float | None = None) -> None:
+        if self.session_factory is not None:
+            return  # the audit entry of the failure is the count
         now = time.monotonic() if now is None else now
         if len(self._fails) > 10_000:
             self._fails.clear()  # bounded memory under a spray of addresses

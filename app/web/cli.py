@@ -83,8 +83,8 @@ def serve(
             min=1,
             max=64,
             help="Web server processes (uvicorn workers). With more than one, the queue worker "
-            "threads run in the supervising process; the sign-in throttle and the per-user "
-            "write rate limit then count per process.",
+            "threads run in the supervising process; the per-user write rate limit then "
+            "counts per process (the sign-in throttle reads the audit log: shared).",
         ),
     ] = 1,
     recover: Annotated[
