@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from scipy.signal import cont2discrete, lfilter, ss2tf
+from scipy.signal import cont2discrete, lfilter
 
 from .base import (
     CandidateInfo,
@@ -35,18 +35,35 @@ def series_spring_force(x_m, a_n, b_per_m, compliance_m_per_n):
     """Solve F = a·(e^{b·(x − s·F)} − 1) for F ≥ 0 (s: series compliance, m/N) by Newton.
 
     ``compliance_m_per_n`` may be a callable s(F) → (s·F, d(s·F)/dF) for nonlinear springs.
+
+    Twelve Newton steps from F = 0, element by element; only the samples in contact (x > 0)
+    are iterated, and a sample whose step left F unchanged is at its fixed point and is not
+    stepped again (each sample's iteration is independent, so the result is the same, bit for
+    bit, as stepping every sample twelve times).
     """
     x = np.maximum(np.asarray(x_m, float), 0.0)
-    f = np.zeros_like(x)
+    out = np.zeros_like(x)
+    idx = np.flatnonzero(x > 0)
+    xa = x.ravel()[idx]
+    f = np.zeros_like(xa)
     for _ in range(12):
         if callable(compliance_m_per_n):
             defl, ddefl = compliance_m_per_n(f)
         else:
             defl, ddefl = compliance_m_per_n * f, compliance_m_per_n
-        e = a_n * np.exp(b_per_m * (x - defl))
+        e = a_n * np.exp(b_per_m * (xa - defl))
         g = e - a_n - f
-        f = np.maximum(f + g / (1.0 + b_per_m * e * ddefl), 0.0)
-    return np.where(x > 0, f, 0.0)
+        f_new = np.maximum(f + g / (1.0 + b_per_m * e * ddefl), 0.0)
+        moving = f_new != f
+        out.ravel()[idx[~moving]] = f_new[~moving]
+        if moving.all():
+            f = f_new
+            continue
+        idx, xa, f = idx[moving], xa[moving], f_new[moving]
+        if not idx.size:
+            break
+    out.ravel()[idx] = f
+    return out
 
 
 class JointComplianceStiffening(Effect):
@@ -112,15 +129,25 @@ def link_dynamics(
     b = np.array([[0.0], [1.0]])
     ad, bd, *_ = cont2discrete((a, b, np.eye(2), np.zeros((2, 1))), dt_s, method="zoh")
     # two outputs (e, ė) of one state-space filter, as transfer functions for lfilter
-    e = _ss_output(ad, bd, np.array([[1.0, 0.0]]), qdd_motor)
-    ed = _ss_output(ad, bd, np.array([[0.0, 1.0]]), qdd_motor)
+    den = _char_poly(ad)
+    e = lfilter(_tf_num(ad, bd, np.array([1.0, 0.0])), den, qdd_motor)
+    ed = lfilter(_tf_num(ad, bd, np.array([0.0, 1.0])), den, qdd_motor)
     edd = qdd_motor - 2.0 * zeta * w * ed - w2 * e
     return e, edd
 
 
-def _ss_output(ad, bd, c, u) -> np.ndarray:
-    num, den = ss2tf(ad, bd, c, np.zeros((1, 1)))
-    return lfilter(np.ravel(num), den, u)
+def _char_poly(a: np.ndarray) -> np.ndarray:
+    """det(zI − A) of a 2×2 A: [1, −tr A, det A] (what ``scipy.signal.ss2tf`` computes through
+    the eigenvalues, ≈ 20× slower, equal to rounding)."""
+    return np.array([1.0, -(a[0, 0] + a[1, 1]), a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]])
+
+
+def _tf_num(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Numerator of c·(zI − A)⁻¹·b for a 2×2 A, b (2×1), c (2,), no feed-through:
+    c·adj(zI − A)·b = z·(c·b) + c·[[−a₂₂, a₁₂], [a₂₁, −a₁₁]]·b."""
+    bv = b.ravel()
+    m = np.array([[-a[1, 1], a[0, 1]], [a[1, 0], -a[0, 0]]])
+    return np.array([0.0, float(c @ bv), float(c @ m @ bv)])
 
 
 @register_library_effect
