@@ -312,3 +312,43 @@ def test_api_docs_render_offline(server: str, admin_password: str, page) -> None
     # ReDoc's "powered by" logo is the one thing it fetches from outside (blocked, harmless)
     errors = [e for e in errors if "cdn.redoc.ly/redoc/logo-mini.svg" not in e]
     assert outside == [] and errors == []
+
+
+def test_filter_the_run_table_and_add_a_note(server: str, admin_password: str, page) -> None:
+    """On the replication campaign's page: filter the run table by a speed and sort it, then
+    add a note and see it listed (it is kept in the audit log)."""
+    if "campaign_id" not in STATE:
+        pytest.skip("the main-path walk did not create the campaign")
+    pg, errors = page
+    cid = STATE["campaign_id"]
+    pg.goto(f"{server}/campaigns/{cid}")
+    _sign_in(pg, admin_password)
+    pg.wait_for_url(f"**/campaigns/{cid}")
+    rows = pg.locator("table.runs tbody tr")
+    n_all = rows.count()
+    speeds = pg.locator("select[name=speed] option").all_inner_texts()
+    assert speeds[0] == "any" and len(speeds) >= 3, speeds
+    pg.select_option("select[name=speed]", index=1)
+    pg.select_option("select[name=sort]", "force")
+    pg.select_option("select[name=dir]", "desc")
+    pg.get_by_role("button", name="Apply").click()
+    pg.wait_for_url(f"**/campaigns/{cid}?*sort=force*")
+    n_kept = rows.count()
+    assert 0 < n_kept < n_all
+    assert f"{n_kept} of {n_all} runs match" in pg.locator("#runs-filtered").inner_text()
+    shown = {t.strip() for t in pg.locator("table.runs tbody tr td:nth-child(4)").all_inner_texts()}
+    assert shown == {speeds[1].replace(" deg/s", "")}, shown
+    forces = [
+        float(t)
+        for t in pg.locator("table.runs tbody tr td:nth-child(10)").all_inner_texts()
+        if t.strip() not in ("", "—")
+    ]
+    assert forces == sorted(forces, reverse=True)
+    _shot(pg, "07-runs-filtered")
+    pg.get_by_label("Add a note").fill("Surrogate re-seated before the evaluation runs.")
+    pg.get_by_role("button", name="Add note").click()
+    pg.wait_for_url(f"**/campaigns/{cid}#notes")
+    notes = pg.locator("#notes .note-text").all_inner_texts()
+    assert notes == ["Surrogate re-seated before the evaluation runs."], notes
+    _shot(pg, "08-note")
+    assert errors == [], errors

@@ -19,6 +19,7 @@ from app.services.accounts import create_token, revoke_token, set_disabled
 from app.settings import get_settings
 from app.storage.db import upgrade_database
 from app.web.app import create_app
+from app.web.auth import AuthMiddleware
 from app.web.deps import CurrentUser
 from app.web.routing import OneHopRoute, in_one_hop, one_hop_router
 from tests.auth_helpers import make_token
@@ -128,3 +129,55 @@ def test_a_cached_token_still_expires_on_time(client):
     assert client.get("/api/v1/me", headers=auth).status_code == 200  # from the cache
     time.sleep(1.6)
     assert client.get("/api/v1/me", headers=auth).status_code == 401
+
+
+def test_a_broken_loop_connection_is_reopened_and_the_request_still_answered(client, monkeypatch):
+    """The event loop's own connection fails (a database restart): that request is answered
+    through the routes' pool, the loop's connection is dropped and the next read opens a new
+    one; the data_version check of the cache fails safe (no cache) the same way."""
+    from sqlalchemy.exc import OperationalError
+
+    import app.web.auth as auth_mod
+
+    sf = client.app.state.runtime.session_factory
+    token = make_token(sf, "engineer", "rig")
+    auth = {"Authorization": f"Bearer {token}"}
+    assert client.get("/api/v1/me", headers=auth).status_code == 200
+    with sf() as s:  # a commit elsewhere: the next request reads the database again
+        create_token(s, "rig", "viewer")
+    engine = client.app.state.runtime.loop_session_factory.kw["bind"]
+    real, calls = auth_mod.check_token, []
+
+    def flaky(session, *args):
+        calls.append(session.get_bind() is engine)
+        if len(calls) == 1:
+            raise OperationalError("SELECT …", {}, Exception("server closed the connection"))
+        return real(session, *args)
+
+    monkeypatch.setattr(auth_mod, "check_token", flaky)
+    disposed = []
+    monkeypatch.setattr(engine, "dispose", lambda *a, **k: disposed.append(1))
+    assert client.get("/api/v1/me", headers=auth).status_code == 200
+    assert calls == [True, False] and disposed == [1]  # loop failed → answered via the pool
+    monkeypatch.setattr(auth_mod, "check_token", real)
+
+    class Broken:
+        def connect(self):
+            raise OperationalError("PRAGMA data_version", {}, Exception("gone"))
+
+        def dispose(self):
+            disposed.append(2)
+
+    mw = _auth_middleware(client)
+    monkeypatch.setattr(mw.cache, "_engine", Broken())
+    assert client.get("/api/v1/me", headers=auth).status_code == 200  # looked up, not cached
+    assert 2 in disposed and mw.cache._version is None
+
+
+def _auth_middleware(client):
+    """The app's AuthMiddleware instance (built on the first request)."""
+    app = client.app.middleware_stack
+    while app is not None and not isinstance(app, AuthMiddleware):
+        app = getattr(app, "app", None)
+    assert app is not None
+    return app

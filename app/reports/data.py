@@ -183,6 +183,9 @@ class Evidence:
     entries: tuple[AuditLine, ...] = ()
     #: runs whose content or seal no longer matches (printed on the first page)
     problems: tuple[str, ...] = ()
+    #: notes on the campaign and its runs (app.services.notes), oldest first:
+    #: (audit entry id, time Unix s, author, subject, text)
+    notes: tuple[tuple[int, float, str, str, str], ...] = ()
 
 
 @dataclass(frozen=True)

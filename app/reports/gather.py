@@ -439,6 +439,10 @@ def evidence_of(session: Session, campaign_id: int, runs: Sequence[Run]) -> Evid
     ]
     subjects += [f"/campaigns/{campaign_id}{tail}" for tail in ("/cancel", "/requeue")]
     entries = audit.entries_for(session, subjects, limit=40)
+    note_rows = audit.entries_with_action(session, "note", subjects)
+    notes = tuple(
+        (r.id, r.at, r.actor, r.subject, str((r.detail or {}).get("text", ""))) for r in note_rows
+    )
     head = audit.head(session)
     return Evidence(
         problems=tuple(verify_runs(session, ids)),
@@ -449,6 +453,7 @@ def evidence_of(session: Session, campaign_id: int, runs: Sequence[Run]) -> Evid
         entries=tuple(
             AuditLine(e.id, e.at, e.actor, e.action, e.subject, e.source, e.sha256) for e in entries
         ),
+        notes=notes,
     )
 
 

@@ -1601,6 +1601,16 @@ def _evidence(pdf: _Doc, ev) -> None:
             font_size_mono=5.9,
             padding=(0.35, 0.9),
         )
+    if ev.notes:
+        pdf.subsection("Notes (kept in the audit log; oldest first)")
+        pdf.grid(
+            ["#", "Time (UTC)", "Who", "On", "Note"],
+            [[str(i), utc(at), who, subject, text] for i, at, who, subject, text in ev.notes],
+            (10, 30, 24, 22, 92),
+            align=("RIGHT", "LEFT", "LEFT", "LEFT", "LEFT"),
+            size=6.5,
+            padding=(0.35, 0.9),
+        )
     if ev.entries:
         pdf.subsection("Audit entries (newest first)")
         pdf.grid(

@@ -142,6 +142,17 @@ def entries_for(session: Session, subjects: Sequence[str], limit: int = 60) -> l
     return list(session.scalars(q.order_by(AuditRow.id.desc()).limit(limit)))
 
 
+def entries_with_action(
+    session: Session, action: str, subjects: Sequence[str], limit: int = 200
+) -> list[AuditRow]:
+    """The oldest ``limit`` entries of ``action`` about ``subjects`` (e.g. the notes on a
+    campaign and its runs), oldest first."""
+    if not subjects:
+        return []
+    q = select(AuditRow).where(AuditRow.action == action, AuditRow.subject.in_(list(subjects)))
+    return list(session.scalars(q.order_by(AuditRow.id).limit(limit)))
+
+
 def failed_sign_ins(session: Session, source: str, since_s: float) -> int:
     """Failed sign-ins (``login.failed``) from ``source`` after ``since_s`` (Unix s) and after
     that source's last successful one: what the sign-in throttle counts, the same for every

@@ -28,6 +28,7 @@ from collections import deque
 from urllib.parse import quote
 
 from fastapi import Request
+from sqlalchemy.exc import DBAPIError
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
@@ -122,9 +123,16 @@ class PrincipalCache:
     def _fresh(self) -> bool:
         if self._engine is None:
             return False
-        with self._engine.connect() as c:  # the loop's one pooled connection
-            conn = c.connection.driver_connection
-            version = (conn, conn.execute("PRAGMA data_version").fetchone()[0])
+        try:
+            with self._engine.connect() as c:  # the loop's one pooled connection
+                conn = c.connection.driver_connection
+                version = (conn, conn.execute("PRAGMA data_version").fetchone()[0])
+        except Exception as exc:  # a broken connection: no cache until a new one answers
+            log.warning("auth cache: data_version unreadable (%s); reopening", exc)
+            self._entries.clear()
+            self._version = None
+            self._engine.dispose()
+            return False
         # data_version counts per connection: a new connection (the engine was disposed and
         # reopened) starts a new count, so the connection is part of the key
         if self._version is None or version[0] is not self._version[0]:
@@ -178,8 +186,15 @@ class AuthMiddleware:
         query), else in the thread pool."""
         if self.loop_session_factory is None:
             return await run_in_threadpool(self._read_in_pool, fn, *args)
-        with self.loop_session_factory() as s:
-            return fn(s, *args)
+        try:
+            with self.loop_session_factory() as s:
+                return fn(s, *args)
+        except DBAPIError as exc:
+            # the loop's one connection went bad (a database restart): drop it — the next
+            # read opens a new one — and answer this request through the routes' pool
+            log.warning("auth: the event loop's database connection failed (%s); reopening", exc)
+            self.loop_session_factory.kw["bind"].dispose()
+            return await run_in_threadpool(self._read_in_pool, fn, *args)
 
     def _read_in_pool(self, fn, *args):
         with self.session_factory() as s:

@@ -8,7 +8,9 @@ back without its ``hx-trigger`` once the campaign is done, failed or cancelled.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Annotated, Any
+from urllib.parse import urlencode
 
 import numpy as np
 from fastapi import APIRouter, Form, Query, Request
@@ -22,10 +24,12 @@ from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignStateError, PlanError
 from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
+from app.services import notes as notes_service
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
+from app.storage.models import RUN_STATUSES
 from app.storage.records import Campaign, Run
-from app.web import summaries
+from app.web import run_table, summaries
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import (
     PAGE_SIZE,
@@ -102,11 +106,14 @@ DEFAULT_FORM = {
 }
 
 
-def _campaign_context(session, campaign: Campaign) -> dict[str, Any]:
-    """What the progress fragment shows: progress, runs (latest attempts), stages."""
+def _campaign_context(session, campaign: Campaign, view: TableView | None = None) -> dict[str, Any]:
+    """What the progress fragment shows: progress, runs (latest attempts, filtered and sorted
+    as ``view`` says), stages."""
+    view = view or TableView()
     prog = cj.progress(session, campaign.id)
     runs = cj.all_runs(session, campaign.id)
     latest = cj.latest_attempts(runs)
+    shown = run_table.table(latest, view.filter, view.sort, view.descending)
     stage_names = prog["stages"]
     current = stage_names.index(prog["stage"]) if prog["stage"] in stage_names else None
     steps = []
@@ -122,8 +129,12 @@ def _campaign_context(session, campaign: Campaign) -> dict[str, Any]:
     return {
         "campaign": campaign,
         "progress": prog,
-        "runs": latest[:MAX_RUN_ROWS],
-        "n_runs_hidden": max(0, len(latest) - MAX_RUN_ROWS),
+        "runs": shown[:MAX_RUN_ROWS],
+        "n_runs_filtered": len(latest) - len(shown),
+        "view": view,
+        "table_choices": run_table.choices(latest),
+        "sort_keys": {k: v[0] for k, v in run_table.SORT_KEYS.items()},
+        "n_runs_hidden": max(0, len(shown) - MAX_RUN_ROWS),
         "superseded": len(runs) - len(latest),
         "steps": steps,
         "can_cancel": campaign.status not in (*cj.FINAL_CAMPAIGN_STATUSES, "cancelling"),
@@ -135,10 +146,89 @@ def _campaign_context(session, campaign: Campaign) -> dict[str, Any]:
     }
 
 
-def _progress_response(request: Request, session, campaign_id: int, message: str = ""):
+@dataclass(frozen=True)
+class TableView:
+    """How the campaign page's run table is filtered and sorted, and the query that says so
+    (kept by the page's live refresh)."""
+
+    filter: run_table.RunFilter = field(default_factory=run_table.RunFilter)
+    sort: str = "index"
+    descending: bool = False
+    query: str = ""
+
+
+def _number(name: str, text: str | None) -> float | None:
+    if text is None or not text.strip():
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise PageInputError(f"query.{name}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise PageInputError(f"query.{name}: {text!r} is not a finite number")
+    return value
+
+
+class PageInputError(ValueError):
+    """A page's query that cannot be followed (answered 422 with the message)."""
+
+
+def _table_view(
+    speed: str | None,
+    drift: str | None,
+    comp: str | None,
+    status: str | None,
+    verdict: str | None,
+    phase: str | None,
+    sort: str | None,
+    direction: str | None,
+) -> TableView:
+    if comp not in (None, "", "on", "off"):
+        raise PageInputError(f"query.comp: {comp!r} is not 'on' or 'off'")
+    if status and status not in RUN_STATUSES:
+        raise PageInputError(f"query.status: {status!r} is not one of {', '.join(RUN_STATUSES)}")
+    if verdict and verdict not in run_table.VERDICT_LABELS:
+        raise PageInputError(
+            f"query.verdict: {verdict!r} is not one of {', '.join(run_table.VERDICT_LABELS)}"
+        )
+    if sort and sort not in run_table.SORT_KEYS:
+        raise PageInputError(f"query.sort: {sort!r} is not one of {', '.join(run_table.SORT_KEYS)}")
+    if direction not in (None, "", "asc", "desc"):
+        raise PageInputError(f"query.dir: {direction!r} is not 'asc' or 'desc'")
+    f = run_table.RunFilter(
+        speed_deg_s=_number("speed", speed),
+        drift_ma_s=_number("drift", drift),
+        compensation=None if not comp else comp == "on",
+        status=status or None,
+        verdict=verdict or None,
+        phase=phase or None,
+    )
+    params = {
+        "speed": speed,
+        "drift": drift,
+        "comp": comp,
+        "status": status,
+        "verdict": verdict,
+        "phase": phase,
+        "sort": sort,
+        "dir": direction,
+    }
+    kept = {k: v for k, v in params.items() if v}
+    return TableView(
+        filter=f,
+        sort=sort or "index",
+        descending=direction == "desc",
+        query=("?" + urlencode(kept)) if kept else "",
+    )
+
+
+def _progress_response(
+    request: Request, session, campaign_id: int, message: str = "", view: TableView | None = None
+):
     campaign = repo.get_campaign(session, campaign_id)
-    ctx = _campaign_context(session, campaign)
+    ctx = _campaign_context(session, campaign, view)
     ctx["message"] = message
+    ctx["notes"] = notes_service.list_notes(session, "campaign", campaign_id)
     if is_htmx(request):
         return render(request, "campaigns/_progress.html", ctx)
     return render(request, "campaigns/detail.html", ctx)
@@ -281,9 +371,28 @@ def campaign_create(
 
 
 @router.get("/campaigns/{campaign_id}")
-def campaign_detail(request: Request, campaign_id: int, session: SessionDep, user: CurrentUser):
-    """The campaign page; with ``HX-Request`` only its (self-polling) progress fragment."""
-    return _progress_response(request, session, campaign_id)
+def campaign_detail(
+    request: Request,
+    campaign_id: int,
+    session: SessionDep,
+    user: CurrentUser,
+    speed: Annotated[str | None, Query(max_length=32)] = None,
+    drift: Annotated[str | None, Query(max_length=32)] = None,
+    comp: Annotated[str | None, Query(max_length=8)] = None,
+    status: Annotated[str | None, Query(max_length=32)] = None,
+    verdict: Annotated[str | None, Query(max_length=32)] = None,
+    phase: Annotated[str | None, Query(max_length=64)] = None,
+    sort: Annotated[str | None, Query(max_length=32)] = None,
+    direction: Annotated[str | None, Query(alias="dir", max_length=8)] = None,
+):
+    """The campaign page; with ``HX-Request`` only its (self-polling) progress fragment. The
+    run table keeps the runs the query's filters name (``speed`` °/s, ``drift`` mA/s, ``comp``
+    on/off, ``status``, ``verdict``, ``phase``) in the order of ``sort`` (``dir`` asc/desc)."""
+    try:
+        view = _table_view(speed, drift, comp, status, verdict, phase, sort, direction)
+    except PageInputError as exc:
+        return render(request, "error.html", {"detail": str(exc)}, status_code=422)
+    return _progress_response(request, session, campaign_id, view=view)
 
 
 def _action(request: Request, session, campaign_id: int, work) -> Any:

@@ -12,6 +12,7 @@ from app.core.conditions import RunConditions
 from app.jobs import campaigns as cj
 from app.jobs import recordings
 from app.jobs.campaigns import CampaignStateError
+from app.services import notes as notes_service
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
 from app.web.deps import CurrentUser, JobsDep, SessionDep
@@ -84,6 +85,7 @@ def run_detail(request: Request, run_id: int, session: SessionDep, user: Current
             "next_id": siblings[pos + 1] if pos is not None and pos + 1 < len(siblings) else None,
             "has_data": run.status == "done" and bool(series),
             "superseded_by": _superseded_by(session, run),
+            "notes": notes_service.list_notes(session, "run", run_id),
         },
     )
 

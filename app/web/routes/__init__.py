@@ -15,6 +15,7 @@ def api_router() -> APIRouter:
         meta,
         mismatch,
         models,
+        notes,
         reports,
         runs,
         series,
@@ -32,6 +33,7 @@ def api_router() -> APIRouter:
         reports,
         mismatch,
         audit,
+        notes,
     ):
         router.include_router(module.router)
     return router
