@@ -116,7 +116,8 @@ def _run_locust(args, base: str, token: str, cid: int, rid: int, data: Path) -> 
         *("--loglevel", "ERROR", "--csv", str(prefix)),
     ]
     subprocess.run(cmd, env=env, check=False, cwd=ROOT, stdout=subprocess.DEVNULL)
-    rows = {r["Name"]: r for r in csv_mod.DictReader(open(f"{prefix}_stats.csv"))}
+    with open(f"{prefix}_stats.csv", newline="") as fh:
+        rows = {r["Name"]: r for r in csv_mod.DictReader(fh)}
     agg = rows.pop("Aggregated")
     return {
         "seconds": args.seconds,

@@ -155,3 +155,17 @@ def factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
     engine = make_engine(settings.database_url)
     yield make_session_factory(engine)
     engine.dispose()
+
+
+@pytest.fixture
+def web_client(tmp_path: Path):
+    """A TestClient of the web app on a fresh, migrated store in ``tmp_path`` (queue run at
+    once), nobody signed in (``tests.auth_helpers.sign_in``)."""
+    from fastapi.testclient import TestClient
+
+    from app.web.app import create_app
+
+    settings = get_settings(data_dir=tmp_path / "data")
+    upgrade_database(settings.database_url)
+    with TestClient(create_app(settings, immediate_queue=True)) as c:
+        yield c

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
@@ -33,11 +31,8 @@ SHORT = {"preset": "custom", "speeds_deg_s": [8.0], "hold_s": 1.0, "repetitions"
 
 
 @pytest.fixture
-def client(tmp_path: Path) -> Iterator[TestClient]:
-    settings = get_settings(data_dir=tmp_path / "data")
-    upgrade_database(settings.database_url)
-    with TestClient(create_app(settings, immediate_queue=True)) as c:
-        yield c
+def client(web_client: TestClient) -> TestClient:
+    return web_client
 
 
 def _sf(client: TestClient):

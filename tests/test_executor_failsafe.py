@@ -189,7 +189,11 @@ def test_speed_and_accel_clamped_in_driver() -> None:
     assert res.recording.t_s[k] >= 0.05
 
 
-def test_sensor_stall_stops_motion() -> None:
+@pytest.mark.parametrize("fault", ["stalled", "unplugged"])
+def test_a_silent_sensor_stops_motion(fault: str) -> None:
+    """The bridge stops streaming, or its USB serial goes away (the pty closes for 1 s): the
+    reader sees no samples, the run stops as a stalled sensor within the stall timeout, and
+    what was read is kept."""
     with contextlib.ExitStack() as stack:
         bridge = stack.enter_context(FakeBridge())
         robot = stack.enter_context(make_robot(FakeURRobotConfig(fake_bridge=False)))
@@ -198,27 +202,11 @@ def test_sensor_stall_stops_motion() -> None:
             make_sensor(FDC2214SerialConfig(bridge.port_path, stall_timeout_s=stall_s))
         )
         assert isinstance(robot, FakeURRobot)
-        injector = FaultInjector(robot, lambda: bridge.set_stalled(True))
-        injector.start()
-        res = _run(robot, sensor)
-        assert res.stop_reason == "sensor_stalled"
-        detect = math.ceil(stall_s / CYCLE_S) + 1
-        assert injector.cycles_to_rest() <= detect + BRAKE_CYCLES + SLACK_CYCLES
-        _assert_kept_data(res)
-
-
-def test_sensor_unplugged_mid_run_stops_motion() -> None:
-    """The bridge's USB serial goes away (the pty closes) for 1 s: the reader sees no samples,
-    the run stops as a stalled sensor within the stall timeout, and what was read is kept."""
-    with contextlib.ExitStack() as stack:
-        bridge = stack.enter_context(FakeBridge())
-        robot = stack.enter_context(make_robot(FakeURRobotConfig(fake_bridge=False)))
-        stall_s = 0.1
-        sensor = stack.enter_context(
-            make_sensor(FDC2214SerialConfig(bridge.port_path, stall_timeout_s=stall_s))
-        )
-        assert isinstance(robot, FakeURRobot)
-        injector = FaultInjector(robot, lambda: bridge.unplug(down_s=1.0))
+        if fault == "stalled":
+            inject = lambda: bridge.set_stalled(True)  # noqa: E731
+        else:
+            inject = lambda: bridge.unplug(down_s=1.0)  # noqa: E731
+        injector = FaultInjector(robot, inject)
         injector.start()
         res = _run(robot, sensor)
         assert res.stop_reason == "sensor_stalled", res.message

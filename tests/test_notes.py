@@ -4,9 +4,6 @@ long or with control characters."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
-
 import pytest
 from fastapi.testclient import TestClient
 
@@ -19,12 +16,9 @@ from tests.auth_helpers import make_token, sign_in
 
 
 @pytest.fixture
-def client(tmp_path: Path) -> Iterator[TestClient]:
-    settings = get_settings(data_dir=tmp_path / "data")
-    upgrade_database(settings.database_url)
-    with TestClient(create_app(settings, immediate_queue=True)) as c:
-        sign_in(c, "engineer", "eng")
-        yield c
+def client(web_client: TestClient) -> TestClient:
+    sign_in(web_client, "engineer", "eng")
+    return web_client
 
 
 def _campaign(c: TestClient) -> tuple[int, int]:

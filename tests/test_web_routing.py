@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from fastapi import FastAPI
@@ -16,9 +14,6 @@ from pydantic import BaseModel
 from sqlalchemy import event
 
 from app.services.accounts import create_token, revoke_token, set_disabled
-from app.settings import get_settings
-from app.storage.db import upgrade_database
-from app.web.app import create_app
 from app.web.auth import AuthMiddleware
 from app.web.deps import CurrentUser
 from app.web.routing import OneHopRoute, in_one_hop, one_hop_router
@@ -66,11 +61,8 @@ def test_a_coroutine_endpoint_is_left_as_it_is() -> None:
 
 
 @pytest.fixture
-def client(tmp_path: Path) -> Iterator[TestClient]:
-    settings = get_settings(data_dir=tmp_path / "data")
-    upgrade_database(settings.database_url)
-    with TestClient(create_app(settings, immediate_queue=True)) as c:
-        yield c
+def client(web_client: TestClient) -> TestClient:
+    return web_client
 
 
 def _count_token_queries(client: TestClient) -> list[str]:

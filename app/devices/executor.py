@@ -295,6 +295,10 @@ class _Log:
         for k, v in values.items():
             self.cols[k].append(v)
 
+    def __len__(self) -> int:
+        """Cycles logged so far."""
+        return len(self.cols["t_s"])
+
     def array(self, name: str, dtype: Any = float) -> np.ndarray:
         return np.asarray(self.cols[name], dtype=dtype)
 
@@ -406,7 +410,7 @@ class RunExecutor:
                     jump_s = gap - expected
                     clock_correction_s += jump_s
                     ts_robot -= jump_s
-                    clock_jumps.append({"cycle": len(log_.cols["t_s"]), "jump_s": float(jump_s)})
+                    clock_jumps.append({"cycle": len(log_), "jump_s": float(jump_s)})
                     if stop_reason is None:
                         reason = "clock_jump"
                         message = (

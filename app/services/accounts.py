@@ -264,6 +264,10 @@ def _sha256(secret: str) -> str:
     return hashlib.sha256(secret.encode()).hexdigest()
 
 
+#: A token's ``last_used_at`` is written at most this often (s).
+TOUCH_EVERY_S = 60.0
+
+
 def verify_token(session: Session, token: str, now_s: float | None = None) -> Principal | None:
     """The principal a bearer token stands for, or None (malformed, unknown, wrong secret,
     revoked, expired, or its user disabled); notes the token's use (at most one write a
@@ -309,7 +313,7 @@ def check_token(session: Session, token: str, now_s: float) -> tuple[Principal |
         return None, False
     # a token never acts above its user's present role
     role = ROLES[min(role_rank(row.role), role_rank(row.user_role))]
-    stale = row.last_used_at is None or now_s - row.last_used_at > 60.0
+    stale = row.last_used_at is None or now_s - row.last_used_at > TOUCH_EVERY_S
     p = Principal(
         user_id=row.user_id,
         name=row.name,

@@ -33,7 +33,13 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from app.services.accounts import Principal, check_token, session_principal, touch_token
+from app.services.accounts import (
+    TOUCH_EVERY_S,
+    Principal,
+    check_token,
+    session_principal,
+    touch_token,
+)
 from app.storage import audit
 from app.web.problems import ApiProblem, problem_response
 
@@ -95,10 +101,6 @@ def _bearer(scope: Scope) -> str | None:
     return None
 
 
-#: A token's ``last_used_at`` is written at most this often (s).
-TOUCH_EVERY_S = 60.0
-
-
 class PrincipalCache:
     """Who a credential stood for, kept only while the database is unchanged.
 
@@ -135,15 +137,13 @@ class PrincipalCache:
             return False
         # data_version counts per connection: a new connection (the engine was disposed and
         # reopened) starts a new count, so the connection is part of the key
-        if self._version is None or version[0] is not self._version[0]:
-            self._entries.clear()
-        elif version[1] != self._version[1]:
+        if version != self._version:
             self._entries.clear()
         self._version = version
         return True
 
     def get(self, key: tuple, now_s: float) -> tuple[Principal | None, float] | None:
-        """``(principal or None, last "used" write)`` while valid, else None (look it up)."""
+        """``(principal or None, when it was looked up)`` while valid, else None (look it up)."""
         if not self._fresh():
             return None
         entry = self._entries.get(key)
@@ -161,11 +161,6 @@ class PrincipalCache:
         if len(self._entries) >= self.MAX_ENTRIES:
             self._entries.clear()
         self._entries[key] = [principal, now_s]
-
-    def touched(self, key: tuple, now_s: float) -> None:
-        entry = self._entries.get(key)
-        if entry is not None:
-            entry[1] = now_s
 
 
 class AuthMiddleware:
@@ -203,7 +198,7 @@ class AuthMiddleware:
     async def _from_token(self, token: str) -> Principal | None:
         # checked on every request (a cache hit only while nothing was written, see
         # PrincipalCache); the once-a-minute "last used" write in the thread pool, where
-        # waiting on another writer blocks nothing else
+        # waiting on another writer blocks nothing else (its commit empties the cache)
         now = time.time()
         hit = self.cache.get(("token", token), now)
         if hit is not None:
@@ -214,7 +209,6 @@ class AuthMiddleware:
             self.cache.put(("token", token), principal, now)
         if principal is not None and stale:
             await run_in_threadpool(self._touch, principal.token_id, now)
-            self.cache.touched(("token", token), now)
         return principal
 
     async def _from_session(self, uid: int, ver: int) -> Principal | None:

@@ -73,11 +73,10 @@ def table(runs: Sequence[Run], f: RunFilter, sort: str = "index", descending: bo
     """The runs ``f`` keeps, sorted by ``sort`` (a :data:`SORT_KEYS` key; runs without a value
     — no force yet, no verdict — last either way). KeyError for an unknown ``sort``."""
     key = SORT_KEYS[sort][1]
-    kept = [r for r in runs if f.keeps(r)]
-    have = [r for r in kept if key(r) not in (None, "")]
-    missing = [r for r in kept if key(r) in (None, "")]
-    have.sort(key=lambda r: (key(r), r.id), reverse=descending)
-    return have + missing
+    keyed = [(key(r), r) for r in runs if f.keeps(r)]
+    have = [(k, r) for k, r in keyed if k not in (None, "")]
+    have.sort(key=lambda kr: (kr[0], kr[1].id), reverse=descending)
+    return [r for _, r in have] + [r for k, r in keyed if k in (None, "")]
 
 
 def choices(runs: Sequence[Run]) -> dict[str, list[Any]]:

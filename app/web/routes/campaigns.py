@@ -92,6 +92,15 @@ def campaign_runs(
     )
 
 
+#: The verdict's force columns (N), as the verdict stores them.
+_FORCE_COLUMNS = (
+    "quasi_static_force_n",
+    "quasi_static_limit_n",
+    "quasi_static_margin_n",
+    "peak_transient_force_n",
+    "transient_limit_n",
+    "transient_margin_n",
+)
 #: The columns of a campaign's verdict table (CSV), forces in N, speeds °/s, drifts mA/s.
 VERDICT_COLUMNS = (
     "run_id",
@@ -104,12 +113,7 @@ VERDICT_COLUMNS = (
     "repetition",
     "status",
     "verdict",
-    "quasi_static_force_n",
-    "quasi_static_limit_n",
-    "quasi_static_margin_n",
-    "peak_transient_force_n",
-    "transient_limit_n",
-    "transient_margin_n",
+    *_FORCE_COLUMNS,
     "stop_time_s",
     "stop_reason",
     "reasons",
@@ -148,17 +152,7 @@ def campaign_verdicts_csv(campaign_id: int, session: SessionDep, user: CurrentUs
                 r.repetition,
                 r.status,
                 v.get("label", ""),
-                *(
-                    "" if v.get(k) is None else repr(float(v[k]))
-                    for k in (
-                        "quasi_static_force_n",
-                        "quasi_static_limit_n",
-                        "quasi_static_margin_n",
-                        "peak_transient_force_n",
-                        "transient_limit_n",
-                        "transient_margin_n",
-                    )
-                ),
+                *("" if v.get(k) is None else repr(float(v[k])) for k in _FORCE_COLUMNS),
                 "" if r.stop_time_s is None else repr(float(r.stop_time_s)),
                 r.stop_reason or "",
                 "; ".join(str(x) for x in v.get("reasons", [])),
