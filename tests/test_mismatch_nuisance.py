@@ -257,3 +257,53 @@ def test_the_two_mass_link_rings_like_a_damped_oscillator():
     # no link mass: the quasi-static series spring alone (no dynamic part)
     e0, edd0 = link_dynamics(step, inertia, {**p, "link_inertia_fraction": 0.0}, 1e-3)
     assert not e0.any() and not edd0.any()
+
+
+def test_a_screens_chord_jacobian_holds_only_the_baseline_columns(unstated):
+    """Screens replay only the added effect's columns between full Jacobians; seeded with the
+    current optimum's baseline columns, the first one is exact at the effect's nested null."""
+    from app.mismatch.fit import ChordJacobian
+
+    runs, a = unstated
+    base = a.baseline_fit_
+    cid = "contact_damping"
+    fit = TwinFit(effects=[cid], preset=a.preset_, max_nfev=1).fit(
+        runs, a.noise_, init={**base.params_, f"{cid}.damping_s_per_m": 0.0}
+    )
+    prob = fit.problem_
+    z = prob.to_internal(fit.values_)
+    exact = prob.jacobian(z)
+    # every call exact when refreshed every time
+    assert np.array_equal(ChordJacobian(prob, 1)(z), exact)
+    # at the null the optimum's baseline columns are this model's: the seed equals the full one
+    seeded = ChordJacobian(prob, 4, base.baseline_columns())
+    names = prob.names()
+    null_z = prob.to_internal(fit._start(prob, {**base.params_, f"{cid}.damping_s_per_m": 0.0}))
+    j_seed = seeded(null_z)
+    j_full = prob.jacobian(null_z)
+    np.testing.assert_allclose(j_seed, j_full, rtol=0, atol=1e-9 * np.abs(j_full).max())
+    # away from the seed, the baseline columns are the held ones and the effect's are fresh
+    moved = null_z.copy()
+    k = names.index(f"{cid}.damping_s_per_m")
+    moved[k] += 0.5
+    j_moved = seeded(moved)
+    fresh = prob.jacobian(moved)
+    held = [j for j, (eid, _, _) in enumerate(prob.entries) if eid is None]
+    n_rows = sum(r[ch].size for r in fit.residuals_ for ch in r)
+    assert np.array_equal(j_moved[:n_rows, held], j_seed[:n_rows, held])
+    assert np.array_equal(j_moved[:, k], fresh[:, k])
+    assert not np.allclose(fresh[:n_rows, held], j_seed[:n_rows, held])  # they did change
+    # the fourth call after the seed is a full refresh again
+    seeded(moved), seeded(moved)
+    assert np.array_equal(seeded(moved), fresh)
+
+
+def test_a_chord_screen_ranks_like_the_exact_screen(unstated):
+    """A 5-evaluation screen with the chord Jacobian ends within a few BIC of the exact one."""
+    _, a = unstated
+    base = a.baseline_fit_
+    for cid in ("contact_damping", "current_offset_drift", "stream_latency"):
+        exact = a._refit(base, [cid], [], cid, 5, null_start=True)
+        chord = a._refit(base, [cid], [], cid, 5, null_start=True, chord_refresh=4)
+        assert abs(exact.bic_ - chord.bic_) < 20.0, cid
+        assert chord.cost_ <= base.cost_ * (1.0 + 1e-6), cid

@@ -118,7 +118,9 @@ class MismatchAnalyser:
         screen_within_noise: bool = True,
         backward: bool = True,
         screen_frozen: Sequence[str] = (),
+        screen_chord_refresh: int = 4,
     ):
+        self.screen_chord_refresh = screen_chord_refresh
         self.backward = backward
         self.screen_frozen = tuple(screen_frozen)
         self.preset = preset
@@ -137,6 +139,7 @@ class MismatchAnalyser:
         self.strong_bic = strong_bic
         self.min_cell_reduction = min_cell_reduction
         self._accepted: dict[str, dict] = {}
+        self._columns_cache: tuple | None = None
 
     # ----------------------------------------------------------------------------------------
     def fit(self, runs: Sequence[RunData]) -> MismatchAnalyser:
@@ -225,6 +228,7 @@ class MismatchAnalyser:
                     self.screen_nfev,
                     frozen=self.screen_frozen,
                     null_start=not is_ext,
+                    chord_refresh=self.screen_chord_refresh,
                 )
                 scores.append(
                     {"id": cid, "extension": is_ext, "fit": fit_c, "effects": effs, "ext": ext}
@@ -392,6 +396,7 @@ class MismatchAnalyser:
         nfev: int,
         frozen: Sequence[str] = (),
         null_start: bool = False,
+        chord_refresh: int = 0,
     ) -> TwinFit:
         """Fit ``effects`` from ``current``'s parameters; ``new`` (the added candidate or
         refined effect) gets its own starting values (two time-constant starts where it has
@@ -471,17 +476,40 @@ class MismatchAnalyser:
                     },
                 ]
         best = None
+        seed = None
         for k, st in enumerate(starts):
             # a start far from the current optimum (re-braked, or a fresh elastic law) needs
             # time to settle
             n_k = max(nfev, long_starts.get(k, 0))
+            # a chord Jacobian only for a short screen near the current optimum: a start that
+            # moves the baseline (long_starts) needs its true columns (a stop latency re-braked
+            # with held columns refitted to a worse optimum on a development case, and the
+            # current-offset drift beside it then failed the held-out test)
+            chord_k = chord_refresh if n_k == nfev else 0
+            start_seed = None
+            if chord_k and _same_baseline(st, current.params_):
+                # the baseline's columns at the current optimum: exact at the effect's null
+                seed = seed if seed is not None else self._baseline_columns(current)
+                start_seed = seed
             f = self._twin_fit(
-                effects=list(effects), extended=list(extended), max_nfev=n_k, frozen=frozen
+                effects=list(effects),
+                extended=list(extended),
+                max_nfev=n_k,
+                frozen=frozen,
+                chord_refresh=chord_k,
+                chord_seed=start_seed,
             ).fit(self.runs_, self.noise_, init=st)
             if best is None or f.cost_ < best.cost_:
                 best = f
         assert best is not None
         return best
+
+    def _baseline_columns(self, current: TwinFit) -> dict:
+        """``current``'s baseline Jacobian columns, computed once per fit object."""
+        key = id(current)
+        if self._columns_cache is None or self._columns_cache[0] != key:
+            self._columns_cache = (key, current.baseline_columns(), current)
+        return self._columns_cache[1]
 
     def _candidate_init(self, cid: str, current: TwinFit) -> dict:
         if cid != "cogging_ripple":
@@ -704,6 +732,16 @@ def _bent_elastic_law(params: Mapping) -> bool:
     ra = float(params["stiffness_a_n"]) / STIFFNESS_A_START_N
     rb = float(params["stiffness_b_per_m"]) / STIFFNESS_B_START_PER_M
     return not (1.0 / fa <= ra <= fa and 1.0 / fb <= rb <= fb)
+
+
+def _same_baseline(start: Mapping, params: Mapping) -> bool:
+    """Whether a start keeps every baseline parameter of ``params`` (effect parameters, named
+    ``id.name``, may differ)."""
+    return all(
+        np.array_equal(np.asarray(start[k]), np.asarray(v))
+        for k, v in params.items()
+        if "." not in k and k in start
+    )
 
 
 def _below_resolution(cid: str, fit: TwinFit) -> bool:

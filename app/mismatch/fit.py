@@ -420,10 +420,13 @@ class _Problem:
         values = self.to_values(z)
         return np.concatenate([*self._run_vectors(values), self._tail(values)])
 
-    def jacobian(self, z: np.ndarray) -> np.ndarray:
+    def jacobian(self, z: np.ndarray, held: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
         """Forward-difference Jacobian of :meth:`residuals` (scipy's 2-point steps) that uses
         the problem's structure: a per-run parameter's column replays only its own run, and
-        the replay cache keeps every stage the parameter does not change."""
+        the replay cache keeps every stage the parameter does not change.
+
+        ``held``: column index → that column's run rows, taken as given instead of replayed
+        (a chord step, see :class:`ChordJacobian`); the prior rows are always recomputed."""
         values = self.to_values(z)
         r0 = self._run_vectors(values)
         tail0 = self._tail(values)
@@ -432,6 +435,14 @@ class _Problem:
         jac = np.zeros((int(offsets[-1]) + tail0.size, z.size), order="F")
         step0 = np.sqrt(np.finfo(float).eps)
         for j, (_, _, i) in enumerate(self.entries):
+            if held is not None and j in held:
+                jac[: offsets[-1], j] = held[j]
+                zp = z.copy()
+                h = step0 * max(1.0, abs(float(z[j])))
+                h = -h if z[j] + h > hi[j] else h
+                zp[j] += h
+                jac[offsets[-1] :, j] = (self._tail(self.to_values(zp)) - tail0) / h
+                continue
             h = step0 * max(1.0, abs(float(z[j])))
             if z[j] + h > hi[j]:
                 h = -h
@@ -456,13 +467,61 @@ class _Problem:
         )
 
 
+#: ``least_squares``' relative cost tolerance of every fit (scipy's default). Looser values
+#: were tried for speed and dropped: a baseline fit that crawls to its 150 evaluations gains
+#: only ≈ 3 in cost after its 6th, yet at 1e-6 or 1e-5 three of nine development analyses
+#: each changed their selection (a pair lost its second effect, a single turned
+#: ``unexplained``, an extra effect came in) — the selection rules sit close to their
+#: thresholds on some cases, and the optimiser's stopping point moves them across.
+FIT_FTOL = 1e-8
+
+
+class ChordJacobian:
+    """Jacobian callable for ``least_squares`` that replays only the added effect's columns.
+
+    A candidate screen is a few trust-region steps from the current model with one effect
+    added; the baseline's ≈ 30 columns cost ≈ 90 % of each forward-difference Jacobian and
+    barely change over those steps. Every ``refresh``-th call (the first included) is the full
+    Jacobian; in between, the baseline's columns (entries without an effect id) are held at
+    the last full one and only the effect columns are replayed (a chord, or Shamanskii,
+    method). The residuals stay exact, so a step that a stale column makes worse is refused
+    by the trust region like any other; only the direction of the steps is approximate.
+    """
+
+    def __init__(self, prob: _Problem, refresh: int, seed: Mapping[str, np.ndarray] | None = None):
+        self.prob = prob
+        self.refresh = max(int(refresh), 1)
+        self.calls = 0
+        self.held: dict[int, np.ndarray] | None = None
+        self.base_cols = [j for j, (eid, _, _) in enumerate(prob.entries) if eid is None]
+        if seed is not None:
+            names = prob.names()
+            cols = {j: seed.get(names[j]) for j in self.base_cols}
+            if all(c is not None for c in cols.values()):
+                self.held = cols  # type: ignore[assignment]
+                self.calls = 1  # the seed stands for the first full Jacobian
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        full = self.held is None or self.calls % self.refresh == 0
+        self.calls += 1
+        if not full:
+            return self.prob.jacobian(z, self.held)
+        jac = self.prob.jacobian(z)
+        n_rows = jac.shape[0] - self.prob._tail(self.prob.to_values(z)).size
+        self.held = {j: jac[:n_rows, j].copy() for j in self.base_cols}
+        return jac
+
+
 class TwinFit:
     """Robust joint fit of the baseline twin (+ fitter-form ``effects``) to a case.
 
     Hyperparameters: ``effects`` (candidate ids added to the baseline), ``extended`` (those of
     them fitted with their second term, see :data:`EXTENSION_SPECS`), ``loss`` and ``f_scale``
     (robust loss of ``least_squares``, f_scale in noise units), ``max_nfev``, and
-    ``gain_prior_rel_sd`` (relative SD of the sensor-gain prior at the device calibration).
+    ``gain_prior_rel_sd`` (relative SD of the sensor-gain prior at the device calibration),
+    ``chord_refresh`` (0: the exact Jacobian every iteration; k: a :class:`ChordJacobian`
+    refreshed every k-th call, for screens) with ``chord_seed`` (baseline columns standing for
+    its first full Jacobian), ``ftol`` (None: :data:`FIT_FTOL`).
     After :meth:`fit`: ``params_`` (name → value, effect parameters as ``id.name``; per-run
     parameters as lists), ``uncertainty_`` (name → 1 SD from the Jacobian), ``cost_`` (robust
     cost, ½Σρ), ``chi2_`` (Σ r²), ``n_obs_``, ``n_params_``, ``bic_`` (2·cost + k·ln n),
@@ -480,8 +539,14 @@ class TwinFit:
         max_nfev: int = 60,
         gain_prior_rel_sd: float = 0.02,
         frozen: Sequence[str] = (),
+        chord_refresh: int = 0,
+        chord_seed: Mapping[str, np.ndarray] | None = None,
+        ftol: float | None = None,
     ):
+        self.ftol = ftol
         self.frozen = frozen
+        self.chord_refresh = chord_refresh
+        self.chord_seed = chord_seed
         self.effects = effects
         self.preset = preset
         self.extended = extended
@@ -536,21 +601,41 @@ class TwinFit:
         self.residuals_ = prob.residual_blocks(values)
         return self
 
+    def baseline_columns(self) -> dict[str, np.ndarray]:
+        """The run rows of the Jacobian's baseline columns at this fit's optimum, by flat
+        parameter name: the exact first Jacobian of a screen that adds an effect at its
+        nested null (:class:`ChordJacobian`'s ``seed``)."""
+        prob = self.problem_
+        jac = prob.jacobian(prob.to_internal(self.values_))
+        n_rows = jac.shape[0] - prob._tail(self.values_).size
+        names = prob.names()
+        return {
+            names[j]: jac[:n_rows, j].copy()
+            for j, (eid, _, _) in enumerate(prob.entries)
+            if eid is None
+        }
+
     def _solve(self, prob: _Problem, x0: np.ndarray, max_nfev: int):
         """``least_squares`` (TRF, this fit's loss) on ``prob`` from the values ``x0``, nudged
         inside the bounds."""
         lo, hi = prob.bounds()
         z0 = np.clip(prob.to_internal(x0), lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
+        jac = (
+            ChordJacobian(prob, self.chord_refresh, self.chord_seed)
+            if self.chord_refresh
+            else prob.jacobian
+        )
         return least_squares(
             prob.residuals,
             z0,
-            jac=lambda z: prob.jacobian(z),
+            jac=jac,
             bounds=(lo, hi),
             loss=self.loss,
             f_scale=self.f_scale,
             x_scale="jac",
             max_nfev=max_nfev,
             method="trf",
+            ftol=FIT_FTOL if self.ftol is None else self.ftol,
         )
 
     def _freeze(self, specs, fixed: dict, init: Mapping, n_runs: int):
