@@ -1,15 +1,19 @@
 """The paper's campaigns as data, and running a campaign on the batched twin.
 
 A campaign is a list of run specifications; the twin runs those sharing a duration in one batch.
+:func:`simulate_specs` is the one way specs become twin recordings: the CLI's ``replicate``
+(through :func:`run_campaign`) and the job system's simulated executor both call it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .analysis.metrics import MetricSettings, RunMetrics, run_metrics
+from .core.calibration import DeviceCalibration
 from .core.conditions import HOLD_S
 from .core.control import DriftObserver, PIDGains, VelocityPredictor
 from .core.params import PlantParams
@@ -72,28 +76,43 @@ class CampaignResult:
         return [asdict(s) | m.to_dict() for s, m in zip(self.specs, self.metrics, strict=True)]
 
 
-def run_campaign(
-    specs: list[RunSpec],
+def simulate_specs(
+    specs: Sequence[RunSpec],
     plant: PlantParams,
     *,
-    seed: int,
+    seed: int | Sequence[int],
+    stream_ids: Sequence[int] | None = None,
+    hold_s: float | Sequence[float] = HOLD_S,
     predictor: VelocityPredictor | None = None,
     gains: PIDGains | None = None,
     observer: DriftObserver | None = None,
-    settings: MetricSettings | None = None,
-    hold_s: float = HOLD_S,
-) -> CampaignResult:
-    """Run every spec on the twin (one batch per distinct duration); keep spec order.
+    calibration: DeviceCalibration | None = None,
+) -> list[RunRecording]:
+    """Twin recordings of ``specs``, in spec order.
 
-    Run ``i`` of the campaign uses noise stream ``[seed, i]`` whatever its batch. With
-    ``observer`` the compensated runs use the ``drift-observer`` variant (no predictor needed).
+    Specs sharing a duration (speed and ``hold_s``, s), a stop rule and a noise ``seed`` run in
+    one batch; spec ``i`` draws its noise from stream ``[seed_i, stream_ids[i]]`` (default
+    ``i``), so a recording does not depend on which specs share its batch. ``seed`` and
+    ``hold_s`` are one value for all specs or one per spec. Compensated specs need a
+    ``predictor`` (NN + PID) or an ``observer`` (the ``drift-observer`` variant).
     """
-    recordings: list[RunRecording | None] = [None] * len(specs)
+    n = len(specs)
+    seeds = [int(x) for x in np.broadcast_to(np.asarray(seed, int), (n,))]
+    holds = [float(x) for x in np.broadcast_to(np.asarray(hold_s, float), (n,))]
+    streams = list(range(n)) if stream_ids is None else [int(x) for x in stream_ids]
+    if len(streams) != n:
+        raise ValueError(f"stream_ids has {len(streams)} entries for {n} specs")
+    recordings: list[RunRecording | None] = [None] * n
     groups: dict[tuple, list[int]] = {}
     for i, s in enumerate(specs):
-        key = (run_duration_s(s.speed_deg_s, plant, hold_s), s.stop_signal, s.median_window)
+        key = (
+            run_duration_s(s.speed_deg_s, plant, holds[i]),
+            s.stop_signal,
+            s.median_window,
+            seeds[i],
+        )
         groups.setdefault(key, []).append(i)
-    for (duration, signal, window), idx in groups.items():
+    for (duration, signal, window, group_seed), idx in groups.items():
         cond = Conditions.paper_units(
             [specs[i].speed_deg_s for i in idx],
             [specs[i].drift_ma_s for i in idx],
@@ -106,15 +125,43 @@ def run_campaign(
         batch = simulate(
             plant,
             cond,
-            seed=seed,
+            seed=group_seed,
             predictor=predictor,
             gains=gains,
             observer=observer,
-            stream_ids=idx,
+            calibration=calibration,
+            stream_ids=[streams[i] for i in idx],
         )
         for j, i in enumerate(idx):
             recordings[i] = batch.run(j)
+    return [r for r in recordings if r is not None]
+
+
+def run_campaign(
+    specs: list[RunSpec],
+    plant: PlantParams,
+    *,
+    seed: int,
+    predictor: VelocityPredictor | None = None,
+    gains: PIDGains | None = None,
+    observer: DriftObserver | None = None,
+    settings: MetricSettings | None = None,
+    hold_s: float = HOLD_S,
+) -> CampaignResult:
+    """Run every spec on the twin (:func:`simulate_specs`) and score it; keep spec order.
+
+    Run ``i`` of the campaign uses noise stream ``[seed, i]`` whatever its batch. With
+    ``observer`` the compensated runs use the ``drift-observer`` variant (no predictor needed).
+    """
+    recs = simulate_specs(
+        specs,
+        plant,
+        seed=seed,
+        hold_s=hold_s,
+        predictor=predictor,
+        gains=gains,
+        observer=observer,
+    )
     lever = float(np.asarray(plant.lever_arm_m))
-    recs = [r for r in recordings if r is not None]
     metrics = [run_metrics(r, settings, lever_arm_m=lever) for r in recs]
     return CampaignResult(specs=list(specs), recordings=recs, metrics=metrics)

@@ -1,101 +1,71 @@
-"""Matplotlib figures of the replication (paper Fig. 8, 9 and 10 equivalents).
+"""The replication's figures as files (paper Fig. 8, 9 and 10 equivalents).
 
-Written with the Agg backend to PNG (or SVG/PDF by extension); every axis is labelled with units.
+Drawn by the report's figure module (:mod:`app.reports.figures`), so ``replicate``'s files and
+the PDF report show the same figures; the format follows the file's extension (``.png``,
+``.svg`` or ``.pdf``). Every axis is labelled with units.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-import numpy as np
-
-from .campaigns import CampaignResult
+from .analysis.iso15066 import DEFAULT_REGION, get_region
+from .campaigns import EVALUATION_SPEED_DEG_S, CampaignResult
 from .nn.cv import CVResult
+from .reports import figures
+from .reports.data import Trace
+
+
+def _write(data: bytes, path: Path) -> Path:
+    path = Path(path)
+    path.write_bytes(data)
+    return path
+
+
+def _fmt(path: Path) -> str:
+    fmt = Path(path).suffix.lstrip(".").lower()
+    if fmt not in figures.FORMATS:
+        raise ValueError(f"{path}: a figure file ends in one of {figures.FORMATS}")
+    return fmt
 
 
 def plot_fig8(cv: CVResult, path: Path) -> Path:
-    """Cross-validated MSE vs L-BFGS iteration ((deg/s)², log scale)."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogy(cv.curve_iterations, cv.curve_mse_deg2, color="C0")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("CV mean squared error ((°/s)²)")
-    ax.set_title(f"Velocity net, 5-fold CV: MSE {cv.mse_deg2:.4f} (°/s)², R² {cv.r2:.3f}")
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    """Cross-validated MSE ((°/s)², log scale) vs L-BFGS iteration."""
+    return _write(figures.cv_curve_svg(cv.to_dict(), fmt=_fmt(path)), path)
+
+
+def campaign_traces(ev: CampaignResult, drifts: Sequence[float] = (0.0, 30.0, 90.0)) -> list[Trace]:
+    """The first repetition of each of ``drifts`` (mA/s), compensation off and on."""
+    out = []
+    for i, (spec, rec, m) in enumerate(zip(ev.specs, ev.recordings, ev.metrics, strict=True)):
+        if spec.drift_ma_s not in drifts or spec.repetition != 0:
+            continue
+        out.append(
+            Trace.of_recording(
+                rec,
+                run_id=i,
+                speed_deg_s=spec.speed_deg_s,
+                drift_ma_s=spec.drift_ma_s,
+                compensation=spec.compensation,
+                stop_current_a=spec.stop_current_a,
+                stop_signal=spec.stop_signal,
+                stop_time_s=rec.stop_time_s,
+                contact_time_s=m.contact_time_s,
+            )
+        )
+    return out
 
 
 def plot_fig9(ev: CampaignResult, path: Path, drifts=(0.0, 30.0, 90.0)) -> Path:
     """Representative traces: filtered current (top) and sensor force (bottom), comp off/on."""
-    fig, axes = plt.subplots(2, len(drifts), figsize=(4 * len(drifts), 6), sharex=True)
-    for col, drift in enumerate(drifts):
-        for comp, style in ((False, "C3"), (True, "C0")):
-            idx = next(
-                (
-                    i
-                    for i, s in enumerate(ev.specs)
-                    if s.drift_ma_s == drift and s.compensation == comp and s.repetition == 0
-                ),
-                None,
-            )
-            if idx is None:
-                continue
-            rec = ev.recordings[idx]
-            label = "compensation on" if comp else "compensation off"
-            axes[0, col].plot(rec.t_s, rec.current_filt_a, color=style, label=label)
-            axes[1, col].plot(rec.sensor_t_s, rec.force_n, color=style, label=label)
-        axes[0, col].axhline(1.75, color="k", ls="--", lw=0.8, label="stop threshold 1.75 A")
-        axes[0, col].set_title(f"drift {drift:.0f} mA/s")
-        axes[0, col].set_ylabel("filtered current (A)")
-        axes[1, col].set_ylabel("sensor force (N)")
-        axes[1, col].set_xlabel("time (s)")
-    axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    region = get_region(DEFAULT_REGION)
+    return _write(figures.fig9_svg(campaign_traces(ev, drifts), region, fmt=_fmt(path)), path)
 
 
-def plot_fig10(conditions: list[dict], path: Path) -> Path:
-    """Steady-state force and deformation vs drift rate, ±1 SD error bars."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for comp, color in ((False, "C3"), (True, "C0")):
-        rows = sorted(
-            (c for c in conditions if c["compensation"] == comp), key=lambda c: c["drift_ma_s"]
-        )
-        d = np.array([c["drift_ma_s"] for c in rows])
-        label = "compensation on" if comp else "compensation off"
-        axes[0].errorbar(
-            d,
-            [c["force_mean_n"] for c in rows],
-            [c["force_sd_n"] for c in rows],
-            marker="o",
-            capsize=4,
-            color=color,
-            label=label,
-        )
-        axes[1].errorbar(
-            d,
-            [c["deformation_mean_mm"] for c in rows],
-            [c["deformation_sd_mm"] for c in rows],
-            marker="o",
-            capsize=4,
-            color=color,
-            label=label,
-        )
-    axes[0].set_ylabel("steady-state force (N)")
-    axes[1].set_ylabel("steady-state deformation (mm)")
-    for ax in axes:
-        ax.set_xlabel("injected drift rate (mA/s)")
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+def plot_fig10(conditions: list[dict], path: Path, region_id: str = DEFAULT_REGION) -> Path:
+    """Steady-state force and deformation vs drift rate, ±1 SD error bars, with the region's
+    quasi-static limit when the forces come near it."""
+    rows = [{"speed_deg_s": EVALUATION_SPEED_DEG_S, **c} for c in conditions]
+    fig = figures.fig10_svg(rows, get_region(region_id), fmt=_fmt(path))
+    return _write(fig, path)

@@ -22,20 +22,17 @@ import time
 from pathlib import Path
 
 from app.campaigns import calibration_campaign, evaluation_campaign, run_campaign
+from app.compensator import NET_KWARGS, compensator_gains, fit_drift_observer, training_data
 from app.core.params import PlantParams
 from app.nn.velocity_net import VelocityNet
 from app.replication import (
     COMPARISON_REPETITIONS,
     DESIGN_FIXED_GAINS,
     GAIN_DESIGN_SEEDS,
-    NET_KWARGS,
     PAPER_COMPENSATOR,
     compare_compensators,
-    compensator_gains,
-    fit_drift_observer,
     flatness,
     summarise_conditions,
-    training_data,
     tune_gains_over_nets,
 )
 

@@ -229,3 +229,32 @@ def test_breach_search_invalid_arguments():
         breach_search(linear_force, 160.0, 0.0, 5.0, 0.1, max_hi_ma_s=1.0)
     with pytest.raises(ValueError, match="non-finite"):
         breach_search(lambda d: float("nan"), 160.0, 0.0, 5.0, 0.1)
+
+
+def test_the_charts_prediction_band_is_the_allowable_drift_fits_interval():
+    """The web chart's band comes from the same OLS and interval as the numbers beside it."""
+    from app.analysis.allowable_drift import prediction_band
+
+    force = np.array([40.0, 55.0, 61.0, 80.0, 97.0, 120.0])
+    current = np.array([1.22, 1.05, 1.01, 0.74, 0.55, 0.30])
+    limit = 160.0
+    fit = compute_allowable_drift(force, current, limit, 1.21)
+    band = prediction_band(force, current, limit, fit.confidence, n_points=5)
+    x = np.array(band["x"])
+    assert x[0] == 0.0 and x[-1] == pytest.approx(1.08 * limit)
+    slope, intercept = np.polyfit(force, current, 1)
+    np.testing.assert_allclose(band["y"], slope * x + intercept, rtol=1e-12)
+    assert fit.slope_a_per_n == pytest.approx(slope, rel=1e-12)
+    # the band's half-width at the limit force is the fit's prediction half-width
+    at_limit = prediction_band(force, current, limit, fit.confidence, n_points=2)
+    # n_points=2 samples 0 and 1.08·limit; the half-width there, by the textbook formula:
+    n, xm = force.size, force.mean()
+    s = np.sqrt(np.sum((current - (slope * force + intercept)) ** 2) / (n - 2))
+    t = stats.t.ppf(0.5 + fit.confidence / 2, n - 2)
+    for xi, lo, hi in zip(at_limit["x"], at_limit["lo"], at_limit["hi"], strict=True):
+        half = t * s * np.sqrt(1 + 1 / n + (xi - xm) ** 2 / np.sum((force - xm) ** 2))
+        assert (hi - lo) / 2 == pytest.approx(half, rel=1e-9)
+    half_at_limit = t * s * np.sqrt(1 + 1 / n + (limit - xm) ** 2 / np.sum((force - xm) ** 2))
+    assert fit.prediction_half_width_a == pytest.approx(half_at_limit, rel=1e-12)
+    with pytest.raises(ValueError, match="at least 3"):
+        prediction_band(force[:2], current[:2], limit, 0.95)

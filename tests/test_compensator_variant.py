@@ -10,17 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import app.replication as replication
+import app.compensator as compensator
 from app.campaigns import calibration_campaign, evaluation_campaign, run_campaign
+from app.compensator import compensator_gains, fit_drift_observer
 from app.core.params import PlantParams
 from app.jobs.training import campaign_gains
 from app.nn.velocity_net import NumpyMLP
-from app.replication import (
-    compensator_gains,
-    fit_drift_observer,
-    flatness,
-    summarise_conditions,
-)
+from app.replication import flatness, summarise_conditions
 
 PLANT = PlantParams()
 
@@ -64,13 +60,13 @@ def _tiny_net(seed: int) -> NumpyMLP:
 
 def test_gain_rule_never_sees_the_evaluation_seed(monkeypatch):
     seen: list[int] = []
-    real = replication.simulate
+    real = compensator.simulate
 
     def spy(*args, **kwargs):
         seen.append(kwargs["seed"])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(replication, "simulate", spy)
+    monkeypatch.setattr(compensator, "simulate", spy)
     compensator_gains(_tiny_net(0), PLANT, seed=40, kp_grid=(0.0, 0.1), ki_grid=(0.2,))
     assert seen and set(seen) == {41}  # the tuning seed; the evaluation runs on 42
 
@@ -86,9 +82,9 @@ def test_web_training_stage_uses_the_cli_rule():
 def test_the_web_trains_the_cli_net_by_default() -> None:
     """The same seed gives the same gains on the web and the CLI only if both train the same
     net: the web's training defaults are the replication's NET_KWARGS."""
+    from app.compensator import NET_KWARGS
     from app.jobs.campaigns import TrainingOptions
     from app.jobs.training import _net_kwargs
-    from app.replication import NET_KWARGS
     from app.web.schemas import TrainingIn
 
     web = TrainingIn()

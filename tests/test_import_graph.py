@@ -16,7 +16,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 
 #: The pure domain core: it knows nothing of HTTP, SQL, queues or devices (``app.campaigns``
 #: runs a campaign on the batched twin: domain too).
-CORE = ("app.core", "app.analysis", "app.mismatch", "app.nn", "app.campaigns")
+CORE = ("app.core", "app.analysis", "app.mismatch", "app.nn", "app.campaigns", "app.compensator")
 #: What the core must never import.
 ABOVE_CORE = (
     "app.services",
@@ -166,3 +166,31 @@ def test_the_domain_core_imports_nothing_above_it(layer):
         if d.startswith(ABOVE_CORE)
     )
     assert not up, f"{layer} imports upward: " + ", ".join(up)
+
+
+#: The layers below the front ends: the PDF reports and the services layer read through the
+#: services and the storage, never through the web package.
+BELOW_WEB = ("app.reports", "app.services", "app.jobs", "app.storage", "app.devices")
+
+
+@pytest.mark.parametrize("layer", BELOW_WEB)
+def test_nothing_below_the_web_imports_it(layer):
+    up = sorted(
+        f"{m} → {d}"
+        for m, deps in import_graph().items()
+        if m == layer or m.startswith(layer + ".")
+        for d in deps
+        if d == "app.web" or d.startswith("app.web.")
+    )
+    assert not up, f"{layer} imports the web layer: " + ", ".join(up)
+
+
+def test_the_job_system_does_not_import_the_paper_script():
+    """The web's training and campaigns use the compensator recipe, not ``replicate``'s module."""
+    uses = sorted(
+        m
+        for m, deps in import_graph().items()
+        if m.startswith(("app.jobs", "app.web", "app.services", "app.reports"))
+        and "app.replication" in deps
+    )
+    assert not uses, "import app.replication: " + ", ".join(uses)

@@ -516,3 +516,27 @@ def test_the_verdict_table_exports_as_csv(client: TestClient) -> None:
     assert client.get("/api/v1/campaigns/999/verdicts.csv").status_code == 404
     page = client.get(f"/campaigns/{c['id']}/summary").text
     assert f'href="/api/v1/campaigns/{c["id"]}/verdicts.csv"' in page
+
+
+def test_the_papers_published_calibration_is_a_preset_a_sensor_can_take(client: TestClient):
+    sensor = _sim_sensor(client)
+    r = client.post(f"/api/v1/devices/{sensor['id']}/calibrations/presets/paper-2023-fig7")
+    assert r.status_code == 201, r.text
+    cal = r.json()
+    assert cal["name"] == "paper-2023-fig7"
+    assert cal["force_slope"] == 0.00052 and cal["force_intercept"] == 20.56
+    assert cal["deformation_slope"] == 3.67e-5 and cal["deformation_intercept"] == 11.13
+    assert "Fig. 10" in cal["source"]  # the known inconsistency travels with it
+    listed = client.get(f"/api/v1/devices/{sensor['id']}/calibrations").json()["items"]
+    assert [c["id"] for c in listed] == [cal["id"]]
+    bad = client.post(f"/api/v1/devices/{sensor['id']}/calibrations/presets/nonsense")
+    _problem(bad, 422, "preset")
+    robot = client.post(
+        "/api/v1/devices", json={"kind": "robot", "name": "r", "backend": "sim"}
+    ).json()
+    _problem(
+        client.post(f"/api/v1/devices/{robot['id']}/calibrations/presets/paper-2023-fig7"),
+        422,
+        "not a sensor",
+    )
+    assert client.get(f"/api/v1/devices/{robot['id']}/calibrations").json()["total"] == 0

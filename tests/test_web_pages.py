@@ -4,6 +4,7 @@ is finished, forms, and the HTML 404 page. Temp SQLite per test, huey in immedia
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +16,7 @@ from app.jobs.devices import ensure_sim_devices
 from app.settings import get_settings
 from app.storage import repository as repo
 from app.storage.db import upgrade_database
+from app.vocabulary import CHANNELS
 from app.web.app import create_app
 from tests.auth_helpers import sign_in
 
@@ -147,6 +149,10 @@ def test_every_page_renders_with_headings_and_units(client: TestClient) -> None:
     assert f"/api/v1/runs/{rid}/series/controller.current_meas_a.csv" in page
     assert f"/api/v1/runs/{rid}/bundle.zip" in page
     assert '"stop_current_a": 1.75' in page
+    # the legends' words are the vocabulary's, the same as the PDF's
+    cfg = json.loads(re.search(r'id="chart-config">(.*?)</script>', page, re.S).group(1))
+    assert cfg["labels"] == {k: c.label for k, c in CHANNELS.items()}
+    assert cfg["labels"]["controller.current_meas_a"] == "measured current (drift injected)"
 
     page = _html(client.get("/models"))
     assert _h1(page) == "Velocity-net models" and "net A" in page and "(deg/s)²" in page

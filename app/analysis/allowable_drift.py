@@ -211,11 +211,29 @@ def _ols(x: np.ndarray, y: np.ndarray) -> _OlsFit:
     return _OlsFit(slope, intercept, r2, n, x_mean, sxx, residual_std)
 
 
-def _prediction_half_width(fit: _OlsFit, x0: float, confidence: float) -> float:
-    """Half-width of the two-sided prediction interval of one new observation at ``x0``."""
+def _prediction_half_width(fit: _OlsFit, x0, confidence: float):
+    """Half-width of the two-sided prediction interval of one new observation at ``x0``
+    (a force, N, or an array of them)."""
     t_crit = float(stats.t.ppf(0.5 + confidence / 2.0, df=fit.n - 2))
-    leverage = 1.0 + 1.0 / fit.n + (x0 - fit.x_mean) ** 2 / fit.sxx
-    return t_crit * fit.residual_std * math.sqrt(leverage)
+    leverage = 1.0 + 1.0 / fit.n + (np.asarray(x0, float) - fit.x_mean) ** 2 / fit.sxx
+    half = t_crit * fit.residual_std * np.sqrt(leverage)
+    return float(half) if np.ndim(half) == 0 else half
+
+
+def prediction_band(
+    force_n, current_a, limit_n: float, confidence: float, n_points: int = 120
+) -> dict[str, list[float]]:
+    """The fit line of I_ss (A) on F (N) and its two-sided prediction band, the same OLS and
+    interval as :func:`compute_allowable_drift`, sampled at ``n_points`` forces from the lowest
+    (or 0) to 8 % past the larger of ``limit_n`` and the highest force: ``x`` (N), ``y``,
+    ``lo``, ``hi`` (A). What the allowable-drift chart draws."""
+    force, current = _validate_points(force_n, current_a)
+    fit = _ols(force, current)
+    lo = min(0.0, float(force.min()))
+    x = np.linspace(lo, max(float(limit_n), float(force.max())) * 1.08, n_points)
+    y = fit.slope * x + fit.intercept
+    half = _prediction_half_width(fit, x, confidence)
+    return {"x": x.tolist(), "y": y.tolist(), "lo": (y - half).tolist(), "hi": (y + half).tolist()}
 
 
 def _validate_points(force_n, current_a) -> tuple[np.ndarray, np.ndarray]:

@@ -222,3 +222,7 @@ PAPER_PRESET = DeviceCalibration(
     source="paper §3.2 / Fig. 7 (published fits)",
     notes="inconsistent with the paper's Fig. 10: 47 N maps to 12.99 mm, the paper reports 8.47 mm",
 )
+
+#: Named calibrations a lab may attach to a sensor instead of fitting its own (by name): the
+#: paper's published fits. ``POST /api/v1/devices/{id}/calibrations/presets/{name}`` stores one.
+CALIBRATION_PRESETS: dict[str, DeviceCalibration] = {PAPER_PRESET.name: PAPER_PRESET}

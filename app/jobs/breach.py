@@ -6,7 +6,7 @@ of twin runs, so it never runs inside a GET. It is queued when a campaign is don
 headline D*) or from the page's button, and stored on the campaign:
 ``campaign.config["breach"]`` is ``{"status": "queued" | "running" | "done" | "failed",
 "region": id, "seed": n, "result": {...}, "error": ...}``; ``result`` is
-:func:`app.replication.breach_search`'s dict (``breach_drift_ma_s``, ``bracket_lo_ma_s``,
+:func:`app.compensator.breach_search`'s dict (``breach_drift_ma_s``, ``bracket_lo_ma_s``,
 ``bracket_hi_ma_s``, ``force_at_breach_n``, ``limit_n``, ``n_evaluations``,
 ``run_duration_s``, ``note``).
 """
@@ -58,7 +58,7 @@ def _json_safe(d: dict[str, Any]) -> dict[str, Any]:
 
 def compute_and_store(system: JobSystem, campaign_id: int) -> None:
     """The ``breach_search`` task: run the search and store it on the campaign."""
-    from app.replication import breach_search
+    from app.compensator import breach_search
 
     with system.session_factory() as s:
         campaign = repo.get_campaign(s, campaign_id)

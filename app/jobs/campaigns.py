@@ -50,12 +50,12 @@ from app.campaigns import (
     HOLD_S,
     REPETITIONS,
 )
+from app.compensator import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS
 from app.core.conditions import RunConditions
 from app.core.control import StopRule
 from app.core.params import twin_device_calibration
 from app.devices.stored_config import ROBOT_BACKENDS, DeviceConfigError, check_cell, robot_device
 from app.jobs.recordings import calibration_to_conditions
-from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError, NotFoundError
 from app.storage.records import Campaign, Run, RunSpec

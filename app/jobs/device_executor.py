@@ -26,14 +26,13 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from app.campaigns import RunSpec
 from app.core.conditions import RunConditions
 from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
 from app.devices.executor import ExecutorResult, ExecutorSettings, RunExecutor
 from app.devices.stored_config import RobotDevice, check_cell, robot_device, sensor_config
-from app.jobs.executors import BatchRequest, ExecutedRun
+from app.jobs.executors import BatchRequest, ExecutedRun, run_spec
 from app.storage.records import Device, Run
 
 log = logging.getLogger(__name__)
@@ -109,20 +108,6 @@ def _stop_poller(
     finally:
         done.set()
         thread.join(1.0)
-
-
-def run_spec(run: Run) -> RunSpec:
-    """The domain run of a stored one."""
-    c = RunConditions.from_json(run.conditions)
-    return RunSpec(
-        speed_deg_s=run.speed_deg_s,
-        drift_ma_s=run.drift_ma_s,
-        compensation=run.compensation,
-        repetition=run.repetition,
-        stop_signal=c.stop_signal,
-        stop_current_a=c.stop_current_a,
-        median_window=c.median_window,
-    )
 
 
 @dataclass

@@ -27,17 +27,7 @@ def ensure_sim_devices(session: Session) -> tuple[Device, Device]:
         sensor = repo.create_device(
             session, kind="sensor", name=SIM_SENSOR_NAME, backend="sim", serial="twin"
         )
-        cal = twin_device_calibration()
-        repo.create_calibration(
-            session,
-            device_id=sensor.id,
-            name=cal.name,
-            force_slope=cal.force_fit.slope,
-            force_intercept=cal.force_fit.intercept,
-            force_r2=cal.force_fit.r2,
-            deformation_slope=cal.deformation_fit.slope,
-            deformation_intercept=cal.deformation_fit.intercept,
-            deformation_r2=cal.deformation_fit.r2,
-            source=cal.source,
+        repo.store_device_calibration(
+            session, device_id=sensor.id, calibration=twin_device_calibration()
         )
     return robot, sensor

@@ -12,15 +12,12 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-import numpy as np
-
-from app.campaigns import run_duration_s
+from app.campaigns import RunSpec, simulate_specs
 from app.core.calibration import DeviceCalibration
 from app.core.conditions import RunConditions
 from app.core.control import PIDGains, VelocityPredictor
 from app.core.params import PlantParams
 from app.core.recording import RunRecording
-from app.core.twin import Conditions, simulate
 from app.storage.records import Device, Run
 
 CONTROLLER_STOP = "current_threshold"
@@ -75,6 +72,20 @@ class Executor(Protocol):
         ...
 
 
+def run_spec(run: Run) -> RunSpec:
+    """The domain run of a stored one."""
+    c = RunConditions.from_json(run.conditions)
+    return RunSpec(
+        speed_deg_s=run.speed_deg_s,
+        drift_ma_s=run.drift_ma_s,
+        compensation=run.compensation,
+        repetition=run.repetition,
+        stop_signal=c.stop_signal,
+        stop_current_a=c.stop_current_a,
+        median_window=c.median_window,
+    )
+
+
 @dataclass(frozen=True)
 class SimulatedExecutor:
     """The twin: runs sharing a duration and stop rule go in one batch; run ``r`` uses noise
@@ -85,42 +96,19 @@ class SimulatedExecutor:
 
     def execute(self, request: BatchRequest) -> list[RunRecording]:
         runs = list(request.runs)
-        out: list[RunRecording | None] = [None] * len(runs)
-        groups: dict[tuple[float, str, int, int], list[int]] = {}
+        if any(run.compensation for run in runs) and request.predictor is None:
+            raise ValueError("compensated runs need a velocity model (campaign model_id)")
         conds = [RunConditions.from_json(run.conditions) for run in runs]
-        for i, (run, c) in enumerate(zip(runs, conds, strict=True)):
-            key = (
-                run_duration_s(run.speed_deg_s, self.plant, c.hold_s),
-                c.stop_signal,
-                c.median_window,
-                0 if c.seed is None else c.seed,
-            )
-            groups.setdefault(key, []).append(i)
-        for (duration, signal, window, seed), idx in groups.items():
-            comp = [runs[i].compensation for i in idx]
-            if any(comp) and request.predictor is None:
-                raise ValueError("compensated runs need a velocity model (campaign model_id)")
-            cond = Conditions.paper_units(
-                [runs[i].speed_deg_s for i in idx],
-                [runs[i].drift_ma_s for i in idx],
-                compensation=comp,
-                stop_signal=signal,
-                median_window=window,
-                stop_threshold_a=np.array([conds[i].stop_current_a for i in idx]),
-                duration_s=duration,
-            )
-            batch = simulate(
-                self.plant,
-                cond,
-                seed=seed,
-                predictor=request.predictor if any(comp) else None,
-                gains=request.gains,
-                calibration=request.calibration,
-                stream_ids=[int(runs[i].conditions.get("stream_id", runs[i].id)) for i in idx],
-            )
-            for j, i in enumerate(idx):
-                out[i] = batch.run(j)
-        return [r for r in out if r is not None]
+        return simulate_specs(
+            [run_spec(run) for run in runs],
+            self.plant,
+            seed=[0 if c.seed is None else c.seed for c in conds],
+            stream_ids=[int(run.conditions.get("stream_id", run.id)) for run in runs],
+            hold_s=[c.hold_s for c in conds],
+            predictor=request.predictor,
+            gains=request.gains,
+            calibration=request.calibration,
+        )
 
 
 ExecutorRegistry = Mapping[str, Executor]

@@ -38,6 +38,7 @@ from app.jobs import campaigns as cj
 from app.jobs.recordings import run_to_bundle
 from app.storage import repository as repo
 from app.storage.records import Campaign, Run
+from app.vocabulary import MISMATCH_CHANNELS
 
 MISMATCH_KEY = "mismatch"
 #: An analysis queued or running for longer than this (s) is considered lost (e.g. the worker
@@ -362,12 +363,7 @@ def run_analysis_now(
 
 # --- presentation (shared by the page and the PDF) -------------------------------------------
 
-CHANNEL_LABELS = {
-    "current": "joint-1 current (raw)",
-    "position": "joint-1 position",
-    "velocity": "joint-1 velocity",
-    "sensor": "sensor Δcounts",
-}
+CHANNEL_LABELS = MISMATCH_CHANNELS
 VERDICT_TEXT = {
     "explained": "a significant mismatch, explained by the named physics below",
     "none": "no significant mismatch: the baseline twin explains the recording",

@@ -2,11 +2,11 @@
 
 Training data come from the store (the runs' recorded channels), never from the simulator's
 memory, so real recordings train the same way: inputs (t s from run start, q rad, filtered
-current A) → measured velocity rad/s, as in :func:`app.replication.training_data`.
+current A) → measured velocity rad/s, as in :func:`app.compensator.training_data`.
 
 The campaign's training stage fits the final network, stores it in ``velocity_models`` (the
 safetensors bytes), sets the PID gains by :func:`campaign_gains` (the replication's rule,
-:func:`app.replication.compensator_gains`: the grid on the noise seed ``seed + 1``), records
+:func:`app.compensator.compensator_gains`: the grid on the noise seed ``seed + 1``), records
 model and gains on the campaign and advances it. The K-fold
 cross-validation (paper Fig. 8) only scores the model, so it runs as its own task afterwards
 and fills ``cv_mse_deg2`` / ``cv_r2`` and ``metadata["cv"]``; the evaluation does not wait for it.
@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from app.compensator import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS, compensator_gains
 from app.core.control import PIDGains
 from app.core.params import PlantParams
 from app.jobs import campaigns as campaign_jobs
@@ -29,7 +30,6 @@ from app.jobs.recordings import load_recording
 from app.nn.artefact import data_sha256, load_model, save_model
 from app.nn.cv import cross_validate
 from app.nn.velocity_net import NumpyMLP, VelocityNet
-from app.replication import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS, compensator_gains
 from app.storage import repository as repo
 from app.storage.records import Run
 
@@ -115,7 +115,7 @@ def campaign_gains(
     request: dict[str, Any], mlp: NumpyMLP, *, seed: int
 ) -> tuple[PIDGains, list[dict]]:
     """PID gains for a campaign request by the rule ``driftguard replicate`` uses
-    (:func:`app.replication.compensator_gains`: the grid on the noise seed ``seed + 1``); a
+    (:func:`app.compensator.compensator_gains`: the grid on the noise seed ``seed + 1``); a
     request may name its own grid."""
     kp_grid = tuple(float(v) for v in request.get("gain_grid_kp") or ()) or GAIN_GRID_KP
     ki_grid = tuple(float(v) for v in request.get("gain_grid_ki") or ()) or GAIN_GRID_KI

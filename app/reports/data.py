@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from app.analysis.iso15066 import BodyRegion
+from app.core.recording import RunRecording
+from app.core.units import rad_to_deg
 
 
 @dataclass(frozen=True)
@@ -127,6 +129,47 @@ class Trace:
     stop_current_a: float
     stop_signal: str
 
+    @classmethod
+    def of_recording(
+        cls,
+        rec: RunRecording,
+        *,
+        run_id: int,
+        speed_deg_s: float,
+        drift_ma_s: float,
+        compensation: bool,
+        stop_current_a: float,
+        stop_signal: str,
+        stop_time_s: float | None,
+        contact_time_s: float | None,
+    ) -> Trace:
+        """A recording's traces, velocities converted to deg/s (the edge where degrees are
+        shown); a NaN stop or contact time becomes None."""
+
+        def finite(value: float | None) -> float | None:
+            return None if value is None or not np.isfinite(value) else float(value)
+
+        return cls(
+            run_id=run_id,
+            drift_ma_s=float(drift_ma_s),
+            compensation=bool(compensation),
+            speed_deg_s=float(speed_deg_s),
+            t_s=np.asarray(rec.t_s, float),
+            current_raw_a=np.asarray(rec.current_raw_a, float),
+            current_meas_a=np.asarray(rec.current_meas_a, float),
+            current_filt_a=np.asarray(rec.current_filt_a, float),
+            v_meas_deg_s=rad_to_deg(np.asarray(rec.qd_rad_s, float)),
+            v_cmd_deg_s=rad_to_deg(np.asarray(rec.v_cmd_rad_s, float)),
+            v_pred_deg_s=rad_to_deg(np.asarray(rec.v_pred_rad_s, float)),
+            sensor_t_s=np.asarray(rec.sensor_t_s, float),
+            force_n=np.asarray(rec.force_n, float),
+            deformation_mm=np.asarray(rec.deformation_mm, float),
+            stop_time_s=finite(stop_time_s),
+            contact_time_s=finite(contact_time_s),
+            stop_current_a=float(stop_current_a),
+            stop_signal=stop_signal,
+        )
+
 
 @dataclass(frozen=True)
 class ModelCard:
@@ -208,7 +251,7 @@ class MismatchInfo:
 class ReportData:
     """Everything one report shows. ``kind``: ``"campaign"`` or ``"run"``.
 
-    ``allowable_drift``: :func:`app.web.summaries.allowable_drift` output (None with
+    ``allowable_drift``: :func:`app.services.summaries.allowable_drift` output (None with
     ``allowable_drift_note`` saying why); ``breach_search``: a stored twin breach search, if
     any; ``notices``: statements every reader must see (simulated data, unconfirmed limits,
     incomplete runs), printed on the first page. ``mismatch``: a stored sim-vs-real mismatch

@@ -1,6 +1,8 @@
-"""Report figures as SVG (vector) bytes: Fig. 9/10-style plots, allowable drift, CV curve.
+"""Report figures as SVG (vector) bytes — or PNG/PDF (``fmt=``): Fig. 9/10-style plots, allowable
+drift, CV curve, mismatch overlays. The one figure module: the PDF report embeds their SVG, the
+CLI's ``replicate`` writes their PNG (:mod:`app.plots`).
 
-Pure: data in, SVG bytes out. Figures are drawn at their printed size (``WIDTH_IN``, the PDF's
+Pure: data in, bytes out. Figures are drawn at their printed size (``WIDTH_IN``, the PDF's
 text width) with small type so they embed at 1:1. Text is converted to paths (``svg.fonttype``
 ``"path"``) so the PDF needs no extra fonts; long traces are min/max-decimated to at most
 :data:`MAX_POINTS` per line (the extremes survive, so peaks are drawn faithfully).
@@ -24,6 +26,7 @@ from matplotlib.lines import Line2D
 
 from app.analysis.iso15066 import BodyRegion
 from app.reports.data import Trace
+from app.vocabulary import label
 
 #: Printed width of a full-width figure, inches (the PDF's 180 mm text width).
 WIDTH_IN = 180.0 / 25.4
@@ -60,11 +63,22 @@ _RC = {
 _LOCK = threading.Lock()
 
 
-def _locked(fn: Callable[..., bytes]) -> Callable[..., bytes]:
+#: Output formats of every figure function (``fmt=``): vector for the PDF, raster for files.
+FORMATS = ("svg", "png", "pdf")
+#: Raster resolution of ``fmt="png"``, dots per inch (at the printed size).
+PNG_DPI = 200
+
+
+def _locked(fn: Callable[..., Figure]) -> Callable[..., bytes]:
+    """A figure function: draws a :class:`Figure` under the report style, one at a time
+    (rc_context is global), and encodes it as ``fmt`` (:data:`FORMATS`, default ``svg``)."""
+
     @functools.wraps(fn)
-    def wrapper(*args, **kwargs) -> bytes:
-        with _LOCK:
-            return fn(*args, **kwargs)
+    def wrapper(*args, fmt: str = "svg", **kwargs) -> bytes:
+        if fmt not in FORMATS:
+            raise ValueError(f"figure format must be one of {FORMATS}, got {fmt!r}")
+        with _LOCK, rc_context(_RC):
+            return _encode(fn(*args, **kwargs), fmt)
 
     return wrapper
 
@@ -100,9 +114,18 @@ def _svg(fig: Figure) -> bytes:
     return text.encode("utf-8")
 
 
-def _finish(fig: Figure) -> bytes:
+def _encode(fig: Figure, fmt: str) -> bytes:
+    if fmt == "svg":
+        return _svg(fig)
+    buf = io.BytesIO()
+    meta = {"Software": None} if fmt == "png" else {"Creator": None, "CreationDate": None}
+    fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=meta)
+    return buf.getvalue()
+
+
+def _finish(fig: Figure) -> Figure:
     fig.align_ylabels()
-    return _svg(fig)
+    return fig
 
 
 def _label(comp: bool) -> str:
@@ -114,7 +137,7 @@ def _nan(value: Any) -> float:
 
 
 @_locked
-def fig10_svg(conditions: Sequence[dict[str, Any]], region: BodyRegion) -> bytes:
+def fig10_svg(conditions: Sequence[dict[str, Any]], region: BodyRegion) -> Figure:
     """Fig. 10 style: steady-state force (N) and deformation (mm) vs drift rate (mA/s),
     compensation off/on, mean ± 1 SD; the quasi-static limit is noted in the title."""
     with rc_context(_RC):
@@ -172,7 +195,7 @@ def fig10_svg(conditions: Sequence[dict[str, Any]], region: BodyRegion) -> bytes
 
 
 @_locked
-def fig9_svg(traces: Sequence[Trace], region: BodyRegion) -> bytes:
+def fig9_svg(traces: Sequence[Trace], region: BodyRegion) -> Figure:
     """Fig. 9 style: filtered current (top) and sensor force (bottom) vs time, one column per
     drift rate, compensation off/on overlaid; stop threshold and stop commands marked."""
     drifts = sorted({tr.drift_ma_s for tr in traces})
@@ -220,20 +243,29 @@ def fig9_svg(traces: Sequence[Trace], region: BodyRegion) -> bytes:
 
 
 @_locked
-def run_traces_svg(tr: Trace, region: BodyRegion, transient_window_s: float) -> bytes:
+def run_traces_svg(tr: Trace, region: BodyRegion, transient_window_s: float) -> Figure:
     """One run: currents, velocities, force (with the body-region limits and the transient
     window) and deformation vs time."""
     with rc_context(_RC):
         fig = Figure(figsize=(WIDTH_IN, 6.4), layout="constrained")
         ax_i, ax_v, ax_f, ax_d = fig.subplots(4, 1, sharex=True)
-        ax_i.plot(*decimate(tr.t_s, tr.current_raw_a), color="#bbbbbb", lw=0.6, label="raw (robot)")
+        ax_i.plot(
+            *decimate(tr.t_s, tr.current_raw_a),
+            color="#bbbbbb",
+            lw=0.6,
+            label=label("robot.actual_current_0"),
+        )
         ax_i.plot(
             *decimate(tr.t_s, tr.current_meas_a),
             color="#7a4fa3",
             lw=0.7,
-            label="measured (drifted)",
+            label=label("controller.current_meas_a"),
         )
-        ax_i.plot(*decimate(tr.t_s, tr.current_filt_a), color=COLOR_OFF, label="filtered (median)")
+        ax_i.plot(
+            *decimate(tr.t_s, tr.current_filt_a),
+            color=COLOR_OFF,
+            label=label("controller.current_filtered_a"),
+        )
         ax_i.axhline(
             tr.stop_current_a,
             color=COLOR_LIMIT,
@@ -242,18 +274,27 @@ def run_traces_svg(tr: Trace, region: BodyRegion, transient_window_s: float) -> 
             label=f"stop threshold {tr.stop_current_a:g} A ({tr.stop_signal} signal)",
         )
         ax_i.set_ylabel("joint-1 current (A)")
-        ax_v.plot(*decimate(tr.t_s, tr.v_cmd_deg_s), color=COLOR_GREY, lw=0.7, label="commanded")
-        ax_v.plot(*decimate(tr.t_s, tr.v_meas_deg_s), color=COLOR_ON, label="measured")
+        ax_v.plot(
+            *decimate(tr.t_s, tr.v_cmd_deg_s),
+            color=COLOR_GREY,
+            lw=0.7,
+            label=label("controller.v_cmd_deg_s"),
+        )
+        ax_v.plot(
+            *decimate(tr.t_s, tr.v_meas_deg_s), color=COLOR_ON, label=label("robot.actual_qd_0")
+        )
         if np.isfinite(tr.v_pred_deg_s).any():
             ax_v.plot(
                 *decimate(tr.t_s, tr.v_pred_deg_s),
                 color="#2e8b57",
                 lw=0.8,
                 ls="-.",
-                label="predicted (net)",
+                label=label("controller.v_pred_deg_s"),
             )
         ax_v.set_ylabel("joint-1 speed (°/s)")
-        ax_f.plot(*decimate(tr.sensor_t_s, tr.force_n), color="#222222", label="sensor force")
+        ax_f.plot(
+            *decimate(tr.sensor_t_s, tr.force_n), color="#222222", label=label("derived.force_n")
+        )
         fmax = float(np.nanmax(tr.force_n)) if tr.force_n.size else 0.0
         if region.force_quasi_static_n <= 1.6 * max(fmax, 1.0):
             ax_f.axhline(
@@ -282,7 +323,11 @@ def run_traces_svg(tr: Trace, region: BodyRegion, transient_window_s: float) -> 
                 label=f"transient window {transient_window_s:g} s",
             )
         ax_f.set_ylabel("force (N)")
-        ax_d.plot(*decimate(tr.sensor_t_s, tr.deformation_mm), color="#555555", label="deformation")
+        ax_d.plot(
+            *decimate(tr.sensor_t_s, tr.deformation_mm),
+            color="#555555",
+            label=label("derived.deformation_mm"),
+        )
         ax_d.set_ylabel("deformation (mm)")
         ax_d.set_xlabel("time from run start (s)")
         for ax in (ax_i, ax_v, ax_f, ax_d):
@@ -303,7 +348,7 @@ def run_traces_svg(tr: Trace, region: BodyRegion, transient_window_s: float) -> 
 
 
 @_locked
-def allowable_drift_svg(result: dict[str, Any]) -> bytes:
+def allowable_drift_svg(result: dict[str, Any]) -> Figure:
     """Steady-state current vs steady-state force of the uncompensated runs, the OLS fit
     extrapolated to the limit, the 95 % prediction band and the currents at the limit."""
     pts = result.get("points", [])
@@ -376,7 +421,7 @@ def allowable_drift_svg(result: dict[str, Any]) -> bytes:
 
 
 @_locked
-def cv_curve_svg(cv: dict[str, Any]) -> bytes:
+def cv_curve_svg(cv: dict[str, Any]) -> Figure:
     """Fig. 8 style: cross-validated MSE ((°/s)², log scale) vs L-BFGS iteration."""
     it = np.asarray(cv.get("curve_iterations", []), dtype=float)
     mse = np.asarray(cv.get("curve_mse_deg2_s2", []), dtype=float)
@@ -402,7 +447,7 @@ def mismatch_overlay_svg(
     units: dict[str, str],
     phases: dict[str, float] | None = None,
     channels: Sequence[str] = ("current", "sensor"),
-) -> bytes:
+) -> Figure:
     """Sim-vs-real mismatch of one run: per channel, the recording with the baseline twin and
     the twin with the named effects, and below it the residuals before/after in units of the
     noise σ (phases P2–P5 shaded)."""

@@ -2,7 +2,8 @@
 
 :func:`campaign_report_data` and :func:`run_report_data` turn a campaign or a run into a
 :class:`~app.reports.data.ReportData` using the repository, the campaign summaries of
-:mod:`app.web.summaries`, the stored series (traces and SHA-256s) and the velocity-net artefact;
+:mod:`app.services.summaries`, the stored series (traces and SHA-256s) and the velocity-net
+artefact;
 :func:`git_commit` reads the commit at report time. Nothing here renders; nothing is written.
 """
 
@@ -53,12 +54,11 @@ from app.reports.data import (
     SeriesHash,
     Trace,
 )
+from app.services import summaries
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError, StorageError
 from app.storage.records import Campaign, Device, Run
-from app.web import summaries
 
-_DEG_PER_RAD = 180.0 / math.pi
 RESULTS_ATTACHMENT = "results.json"
 
 
@@ -333,25 +333,16 @@ def trace_of(session: Session, run: Run) -> Trace | None:
     m = run.metrics or {}
     contact = m.get("contact_time_s")
     conds = RunConditions.from_json(run.conditions)
-    return Trace(
+    return Trace.of_recording(
+        rec,
         run_id=run.id,
+        speed_deg_s=run.speed_deg_s,
         drift_ma_s=run.drift_ma_s,
         compensation=run.compensation,
-        speed_deg_s=run.speed_deg_s,
-        t_s=np.asarray(rec.t_s, float),
-        current_raw_a=np.asarray(rec.current_raw_a, float),
-        current_meas_a=np.asarray(rec.current_meas_a, float),
-        current_filt_a=np.asarray(rec.current_filt_a, float),
-        v_meas_deg_s=np.asarray(rec.qd_rad_s, float) * _DEG_PER_RAD,
-        v_cmd_deg_s=np.asarray(rec.v_cmd_rad_s, float) * _DEG_PER_RAD,
-        v_pred_deg_s=np.asarray(rec.v_pred_rad_s, float) * _DEG_PER_RAD,
-        sensor_t_s=np.asarray(rec.sensor_t_s, float),
-        force_n=np.asarray(rec.force_n, float),
-        deformation_mm=np.asarray(rec.deformation_mm, float),
-        stop_time_s=run.stop_time_s,
-        contact_time_s=None if contact is None else float(contact),
         stop_current_a=conds.stop_current_a,
         stop_signal=conds.stop_signal,
+        stop_time_s=run.stop_time_s,
+        contact_time_s=None if contact is None else float(contact),
     )
 
 

@@ -23,7 +23,7 @@ from sqlalchemy import Select, delete, func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
-from app.core.calibration import check_plausible_slopes
+from app.core.calibration import DeviceCalibration, check_plausible_slopes
 from app.storage import audit, series_codec
 from app.storage.errors import (
     IllegalTransitionError,
@@ -402,6 +402,33 @@ def create_calibration(
         return calibration_record(row)
 
     return _write(session, work)
+
+
+def store_device_calibration(
+    session: Session,
+    *,
+    device_id: int,
+    calibration: DeviceCalibration,
+    date: str = "",
+    source: str | None = None,
+    raw_data: Mapping[str, Any] | None = None,
+) -> Calibration:
+    """:func:`create_calibration` with a :class:`~app.core.calibration.DeviceCalibration`'s
+    fits and name (``source``: its own unless given)."""
+    return create_calibration(
+        session,
+        device_id=device_id,
+        name=calibration.name,
+        force_slope=calibration.force_fit.slope,
+        force_intercept=calibration.force_fit.intercept,
+        force_r2=calibration.force_fit.r2,
+        deformation_slope=calibration.deformation_fit.slope,
+        deformation_intercept=calibration.deformation_fit.intercept,
+        deformation_r2=calibration.deformation_fit.r2,
+        date=date,
+        source=calibration.source if source is None else source,
+        raw_data=raw_data,
+    )
 
 
 def get_calibration(session: Session, calibration_id: int) -> Calibration:

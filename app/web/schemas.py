@@ -137,7 +137,7 @@ _TRAINING_DEFAULTS = TrainingOptions()
 
 class TrainingIn(BaseModel):
     """Velocity-net training options; the defaults are ``driftguard replicate``'s
-    (:data:`app.replication.NET_KWARGS`), so the web and the CLI train the same net."""
+    (:data:`app.compensator.NET_KWARGS`), so the web and the CLI train the same net."""
 
     model_config = ConfigDict(extra="forbid")
 

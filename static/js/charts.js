@@ -171,37 +171,42 @@
       "chart-current": {
         title: "Joint 1 motor current", ytitle: "current (A)",
         traces: [
-          { channel: "robot.actual_current_0", name: "robot current (no drift)", unit: "A", color: "grey", width: 1.2 },
-          { channel: "controller.current_meas_a", name: "as read, drift injected (raw)", unit: "A", color: "blue" },
-          { channel: "controller.current_filtered_a", name: "filtered (running median)", unit: "A", color: "orange" }
+          { channel: "robot.actual_current_0", unit: "A", color: "grey", width: 1.2 },
+          { channel: "controller.current_meas_a", unit: "A", color: "blue" },
+          { channel: "controller.current_filtered_a", unit: "A", color: "orange" }
         ],
         marks: [hline(cfg.stop_current_a, "stop threshold " + cfg.stop_current_a.toFixed(2) + " A (" + cfg.stop_signal + " signal)", COLORS.red)]
       },
       "chart-velocity": {
         title: "Joint 1 velocity", ytitle: "velocity (deg/s)",
         traces: [
-          { channel: "controller.v_cmd_deg_s", name: "commanded", unit: "deg/s", color: "grey", dash: "dash" },
-          { channel: "robot.actual_qd_0", name: "measured", unit: "deg/s", color: "blue", scale: rad2deg },
-          { channel: "controller.v_pred_deg_s", name: "predicted by the net", unit: "deg/s", color: "green" }
+          { channel: "controller.v_cmd_deg_s", unit: "deg/s", color: "grey", dash: "dash" },
+          { channel: "robot.actual_qd_0", unit: "deg/s", color: "blue", scale: rad2deg },
+          { channel: "controller.v_pred_deg_s", unit: "deg/s", color: "green" }
         ]
       },
       "chart-position": {
         title: "Joint 1 position", ytitle: "position (deg)", height: 280,
-        traces: [{ channel: "robot.actual_q_0", name: "joint 1 position", unit: "deg", color: "blue", scale: rad2deg }]
+        traces: [{ channel: "robot.actual_q_0", unit: "deg", color: "blue", scale: rad2deg }]
       },
       "chart-counts": {
         title: "Biofidelic sensor (FDC2214)", ytitle: "raw counts", height: 280,
-        traces: [{ channel: "sensor.raw", name: "raw counts", unit: "counts", color: "purple" }]
+        traces: [{ channel: "sensor.raw", unit: "counts", color: "purple" }]
       },
       "chart-force": {
         title: "Contact force and deformation (through the device calibration)", ytitle: "force (N)", y2title: "deformation (mm)",
         traces: [
-          { channel: "derived.force_n", name: "force", unit: "N", color: "blue" },
-          { channel: "derived.deformation_mm", name: "deformation", unit: "mm", color: "teal", axis: "y2", dash: "dot" }
+          { channel: "derived.force_n", unit: "N", color: "blue" },
+          { channel: "derived.deformation_mm", unit: "mm", color: "teal", axis: "y2", dash: "dot" }
         ],
         marks: [hline(cfg.force_limit_n, limitLabel, COLORS.red)]
       }
     };
+    // legend words from the server's vocabulary (app/vocabulary.py), the same as the PDF's
+    var labels = cfg.labels || {};
+    Object.keys(specs).forEach(function (id) {
+      specs[id].traces.forEach(function (t) { t.name = labels[t.channel] || t.channel; });
+    });
     var jobs = [];
     Object.keys(specs).forEach(function (id) {
       var el = document.getElementById(id);
@@ -312,9 +317,9 @@
         xaxis2: ax("time (s)", { domain: [0.53, 1], anchor: "y2" }),
         yaxis2: ax("force (N)", { domain: [0.56, 1], anchor: "x2", matches: "y" }),
         xaxis3: ax("time (s)", { domain: [0, 0.47], anchor: "y3" }),
-        yaxis3: ax("current as read (A)", { domain: [0, 0.42], anchor: "x3" }),
+        yaxis3: ax("measured current (drift injected, A)", { domain: [0, 0.42], anchor: "x3" }),
         xaxis4: ax("time (s)", { domain: [0.53, 1], anchor: "y4" }),
-        yaxis4: ax("current as read (A)", { domain: [0, 0.42], anchor: "x4", matches: "y3" }),
+        yaxis4: ax("measured current (drift injected, A)", { domain: [0, 0.42], anchor: "x4", matches: "y3" }),
         shapes: shapes,
         annotations: [
           { text: "Compensation off — force", xref: "x domain", yref: "y domain", x: 0, y: 1.06, showarrow: false, xanchor: "left", font: { size: 13 } },

@@ -12,11 +12,10 @@ from dataclasses import dataclass, field
 from typing import Annotated, Any
 from urllib.parse import urlencode
 
-import numpy as np
 from fastapi import APIRouter, Form, Query, Request
 from pydantic import ValidationError
-from scipy import stats
 
+from app.analysis.allowable_drift import prediction_band
 from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION
 from app.core.control import StopRule
 from app.jobs import breach as breach_jobs
@@ -25,11 +24,12 @@ from app.jobs.campaigns import CampaignStateError, PlanError
 from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
 from app.services import notes as notes_service
+from app.services import summaries
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
 from app.storage.models import RUN_STATUSES
 from app.storage.records import Campaign, Run
-from app.web import run_table, summaries
+from app.web import run_table
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import (
     PAGE_SIZE,
@@ -498,28 +498,6 @@ def campaign_summary(request: Request, campaign_id: int, session: SessionDep, us
 # --- allowable drift -------------------------------------------------------------------------
 
 
-def _fit_band(points: list[dict[str, Any]], limit_n: float, confidence: float) -> dict[str, Any]:
-    """Fit line and two-sided prediction band of I_ss on F, from the lowest force to past the
-    limit (same OLS as :func:`app.analysis.allowable_drift.compute_allowable_drift`)."""
-    f = np.array([p["force_n"] for p in points], dtype=float)
-    cur = np.array([p["current_a"] for p in points], dtype=float)
-    n = f.size
-    x_mean = float(f.mean())
-    sxx = float(((f - x_mean) ** 2).sum())
-    slope = float(((f - x_mean) * (cur - cur.mean())).sum() / sxx)
-    intercept = float(cur.mean() - slope * x_mean)
-    resid = cur - (slope * f + intercept)
-    s = math.sqrt(float((resid**2).sum()) / (n - 2)) if n > 2 else float("nan")
-    t_crit = float(stats.t.ppf(0.5 + confidence / 2.0, df=max(n - 2, 1)))
-    lo = min(0.0, float(f.min()))
-    x = np.linspace(lo, max(limit_n, float(f.max())) * 1.08, 120)
-    y = slope * x + intercept
-    half = t_crit * s * np.sqrt(1.0 + 1.0 / n + (x - x_mean) ** 2 / sxx)
-    return clean(
-        {"x": x.tolist(), "y": y.tolist(), "lo": (y - half).tolist(), "hi": (y + half).tolist()}
-    )
-
-
 @router.get("/campaigns/{campaign_id}/allowable-drift")
 def campaign_allowable_drift(
     request: Request, campaign_id: int, session: SessionDep, user: CurrentUser
@@ -534,7 +512,15 @@ def campaign_allowable_drift(
     problem = None
     try:
         analysis = clean(summaries.allowable_drift(runs, campaign.body_region))
-        band = _fit_band(analysis["points"], reg.force_quasi_static_n, analysis["confidence"])
+        points = analysis["points"]
+        band = clean(
+            prediction_band(
+                [p["force_n"] for p in points],
+                [p["current_a"] for p in points],
+                reg.force_quasi_static_n,
+                analysis["confidence"],
+            )
+        )
     except (ValueError, ZeroDivisionError) as exc:
         problem = str(exc)
     return render(

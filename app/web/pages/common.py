@@ -21,24 +21,14 @@ from app import __version__
 from app.analysis.iso15066 import BODY_REGIONS, DEFAULT_REGION, LIMIT_TABLE, BodyRegion
 from app.analysis.validity import verdict_label
 from app.storage.errors import NotFoundError
+from app.vocabulary import CHANNELS
 from app.web.auth import install_template_globals
 
 #: Rows per page of the HTML lists.
 PAGE_SIZE = 20
 
-#: Human-readable names of the stored channels (plot legends, CSV links).
-CHANNEL_LABELS: dict[str, str] = {
-    "robot.actual_q_0": "joint 1 position",
-    "robot.actual_qd_0": "joint 1 velocity (measured)",
-    "robot.actual_current_0": "joint 1 current (robot, no drift)",
-    "controller.current_meas_a": "current as read (drift injected)",
-    "controller.current_filtered_a": "current, 40-pt running median",
-    "controller.v_pred_deg_s": "velocity predicted by the net",
-    "controller.v_cmd_deg_s": "velocity commanded",
-    "sensor.raw": "FDC2214 raw counts",
-    "derived.force_n": "contact force (via calibration)",
-    "derived.deformation_mm": "surrogate deformation (via calibration)",
-}
+#: Human-readable names of the stored channels (plot legends, CSV links): the vocabulary's.
+CHANNEL_LABELS: dict[str, str] = {k: c.label for k, c in CHANNELS.items()}
 
 
 def is_htmx(request: Request) -> bool:

@@ -16,7 +16,15 @@ from app.services import notes as notes_service
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
 from app.web.deps import CurrentUser, JobsDep, SessionDep
-from app.web.pages.common import PageRoute, clean, is_htmx, region, render, see_other
+from app.web.pages.common import (
+    CHANNEL_LABELS,
+    PageRoute,
+    clean,
+    is_htmx,
+    region,
+    render,
+    see_other,
+)
 
 router = APIRouter(route_class=PageRoute)
 
@@ -29,7 +37,7 @@ METRIC_ROWS: tuple[tuple[str, str, str, int], ...] = (
     ("peak_force_n", "Peak force", "N", 2),
     ("steady_state_force_n", "Steady-state force F_ss", "N", 2),
     ("steady_state_deformation_mm", "Steady-state deformation", "mm", 2),
-    ("steady_state_current_a", "Steady-state current I_ss (as read)", "A", 3),
+    ("steady_state_current_a", "Steady-state current I_ss (measured, drift injected)", "A", 3),
     ("steady_state_current_filtered_a", "Steady-state current I_ss (filtered)", "A", 3),
     ("travel_after_stop_mm", "Travel after the stop (arc at the lever arm)", "mm", 2),
     ("travel_after_stop_rad", "Travel after the stop (joint 1)", "rad", 4),
@@ -66,6 +74,8 @@ def run_detail(request: Request, run_id: int, session: SessionDep, user: Current
         "force_limit_label": f"quasi-static limit {reg.force_quasi_static_n:.0f} N",
         "contact_time_s": (run.metrics or {}).get("contact_time_s"),
         "channels": sorted(names | {d["channel"] for d in derived}),
+        # the legends' words, the same as the PDF's (app/vocabulary.py)
+        "labels": CHANNEL_LABELS,
     }
     return render(
         request,

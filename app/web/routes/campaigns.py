@@ -11,9 +11,9 @@ from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
 from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
+from app.services import summaries
 from app.storage import repository as repo
 from app.storage.models import RUN_STATUSES
-from app.web import summaries
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router

@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 from fastapi import File, Form, Query, UploadFile
 
 from app.analysis.calibration_fit import load_calibration_csv
+from app.core.calibration import CALIBRATION_PRESETS
 from app.devices.stored_config import DeviceConfigError, validate_device
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, PageDep, SessionDep, SettingsDep
@@ -97,6 +98,32 @@ def create_calibration(
 
 
 @router.post(
+    "/devices/{device_id}/calibrations/presets/{preset}",
+    response_model=CalibrationOut,
+    status_code=201,
+)
+def create_preset_calibration(
+    device_id: int,
+    preset: Literal[tuple(CALIBRATION_PRESETS)],  # type: ignore[valid-type]
+    session: SessionDep,
+    user: CurrentUser,
+) -> CalibrationOut:
+    """Attach a named calibration (``paper-2023-fig7``: the paper's published fits, §3.2; note
+    they disagree with its own Fig. 10, see the README) to a sensor; its ``notes`` go into
+    ``source``."""
+    _sensor(session, device_id)
+    cal = CALIBRATION_PRESETS[preset]
+    return CalibrationOut.of(
+        repo.store_device_calibration(
+            session,
+            device_id=device_id,
+            calibration=cal,
+            source=f"preset {cal.name}: {cal.source}; {cal.notes}",
+        )
+    )
+
+
+@router.post(
     "/devices/{device_id}/calibrations/upload", response_model=CalibrationOut, status_code=201
 )
 def upload_calibration(
@@ -128,18 +155,11 @@ def upload_calibration(
         cal = load_calibration_csv(path, name=name or Path(filename).stem, date=date)
     text = data.decode("utf-8-sig", errors="replace")
     return CalibrationOut.of(
-        repo.create_calibration(
+        repo.store_device_calibration(
             session,
             device_id=device_id,
-            name=cal.name,
-            force_slope=cal.force_fit.slope,
-            force_intercept=cal.force_fit.intercept,
-            force_r2=cal.force_fit.r2,
-            deformation_slope=cal.deformation_fit.slope,
-            deformation_intercept=cal.deformation_fit.intercept,
-            deformation_r2=cal.deformation_fit.r2,
+            calibration=cal,
             date=date,
-            source=cal.source,
             raw_data={"file": filename, "csv": text},
         )
     )

@@ -2,7 +2,7 @@
 
 The data come from the store (campaign, runs with metrics/verdicts, series SHA-256s, the
 velocity model and its artefact, the calibration in ``run.conditions["calibration"]``, the tables
-of :mod:`app.web.summaries`); the renderer is pure. An unknown id answers 404 problem+json.
+of :mod:`app.services.summaries`); the renderer is pure. An unknown id answers 404 problem+json.
 """
 
 from __future__ import annotations
