@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from app.core.units import DEG_PER_RAD
+
 
 @dataclass(frozen=True)
 class Channel:
@@ -94,3 +96,32 @@ MISMATCH_CHANNELS: dict[str, str] = {
     "velocity": label("robot.actual_qd_0"),
     "sensor": "sensor Δcounts",
 }
+
+
+#: SI units with an angle in them → (factor, the unit people are shown): degrees on every
+#: human surface, as the paper; SI stays in the API, the stored series and the JSON results.
+ANGLE_UNITS: dict[str, tuple[float, str]] = {
+    "rad": (DEG_PER_RAD, "°"),
+    "rad/s": (DEG_PER_RAD, "°/s"),
+    "rad/s²": (DEG_PER_RAD, "°/s²"),
+    "rad/(N·m)": (DEG_PER_RAD, "°/(N·m)"),
+    "1/rad": (1.0 / DEG_PER_RAD, "1/°"),
+    "N·m·s/rad": (1.0 / DEG_PER_RAD, "N·m·s/°"),
+}
+
+
+def shown_unit(unit_si: str) -> tuple[float, str]:
+    """(factor, unit) to show a value stated in ``unit_si``: degrees for angles, else (1, it)."""
+    return ANGLE_UNITS.get(unit_si, (1.0, unit_si))
+
+
+def shown(value, unit_si: str):
+    """``value`` (a number, None or a list of them) and its unit as people are shown them."""
+    factor, unit = shown_unit(unit_si)
+    if factor == 1.0:
+        return value, unit
+
+    def one(v):
+        return None if v is None else float(v) * factor
+
+    return ([one(v) for v in value] if isinstance(value, list | tuple) else one(value)), unit

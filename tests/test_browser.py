@@ -247,6 +247,14 @@ def test_main_path_paper_replication(server: str, admin_password: str, page) -> 
     assert _traces(pg, "#chart-velocity") >= 2
     assert _traces(pg, "#chart-force") == 2
     assert "stop threshold 1.75 A" in pg.locator("#chart-current").inner_text()
+    # the legends speak the vocabulary (app/vocabulary.py), the same words as the PDF
+    legend = pg.locator("#chart-current").inner_text()
+    assert "measured current (drift injected)" in legend and "robot current (no drift)" in legend
+    # "zoom to load more detail" only where the chart is downsampled
+    captions = pg.locator(".chart-caption").all_inner_texts()
+    assert captions
+    for cap in captions:
+        assert ("Zoom to load more detail" in cap) == cap.startswith("Downsampled"), cap
     assert "stop command" in pg.locator("#chart-current").inner_text()
     with pg.expect_response(lambda r: "t0_s=" in r.url and "/series/" in r.url):
         pg.evaluate(
@@ -258,6 +266,18 @@ def test_main_path_paper_replication(server: str, admin_password: str, page) -> 
     assert pg.locator("#downloads a[href$='.csv']").count() >= 8
     assert pg.locator("#bundle-link").count() == 1
     _shot(pg, "06-run")
+    # overlay the campaign's done runs from its page: one linked figure, three rows per run
+    pg.goto(f"{server}/campaigns/{STATE['campaign_id']}")
+    pg.locator("#overlay-link").click()
+    pg.wait_for_url("**/compare/runs?*")
+    pg.wait_for_function(
+        "() => document.querySelector('#chart-overlay[data-loaded=\"1\"]') !== null",
+        timeout=30_000,
+    )
+    n = _traces(pg, "#chart-overlay")
+    assert n >= 6 and n % 3 == 0, n
+    assert "time from first contact (s)" in pg.locator("#chart-overlay").inner_text()
+    _shot(pg, "06b-overlay")
     assert errors == [], errors
 
 

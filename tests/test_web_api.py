@@ -478,6 +478,19 @@ def test_paper_replication_preset_models_and_allowable_drift(client: TestClient)
     assert client.get("/api/v1/models").json()["total"] == 1
     comp = [r for r in _runs(client, c["id"]) if r["compensation"]]
     assert comp and all(r["status"] == "done" for r in comp)
+    # calibration runs are labelled as training data on the web, with the reason they may fail
+    calib = [r for r in _runs(client, c["id"]) if r["conditions"].get("phase") == "calibration"]
+    fails = [r["id"] for r in calib if (r["verdict"] or {}).get("label") == "fail"]
+    assert len(calib) == 2 and fails  # 8 °/s without compensation breaches 160 N on the twin
+    page = client.get(f"/campaigns/{c['id']}").text
+    assert page.count("training run, not counted") == sum(1 for r in calib if r["verdict"])
+    note = page[page.index('id="calibration-fail-note"') :]
+    note = note[: note.index("</p>")]
+    assert all(str(i) in note for i in fails) and "only the evaluation runs" in note
+    run_page = client.get(f"/runs/{fails[0]}").text
+    assert 'id="calibration-run-note"' in run_page
+    ev = next(r for r in _runs(client, c["id"]) if r["conditions"].get("phase") != "calibration")
+    assert 'id="calibration-run-note"' not in client.get(f"/runs/{ev['id']}").text
     drift = client.get(f"/api/v1/campaigns/{c['id']}/allowable-drift").json()
     assert drift["n_points"] == 3 and "conservative_cumulative_drift_a" in drift
     r = client.post("/api/v1/models", json={"campaign_id": c["id"], "name": "again"})
@@ -516,6 +529,20 @@ def test_the_verdict_table_exports_as_csv(client: TestClient) -> None:
     assert client.get("/api/v1/campaigns/999/verdicts.csv").status_code == 404
     page = client.get(f"/campaigns/{c['id']}/summary").text
     assert f'href="/api/v1/campaigns/{c["id"]}/verdicts.csv"' in page
+    # the condition table too: the same rows and numbers as the JSON's
+    assert f'href="/api/v1/campaigns/{c["id"]}/conditions.csv"' in page
+    r = client.get(f"/api/v1/campaigns/{c['id']}/conditions.csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    table = client.get(f"/api/v1/campaigns/{c['id']}/verdicts").json()["conditions"]
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert len(rows) == len(table) == 2
+    for row, cond in zip(rows, table, strict=True):
+        assert float(row["drift_ma_s"]) == cond["drift_ma_s"]
+        assert float(row["force_mean_n"]) == cond["force_mean_n"]  # exact (repr)
+        assert row["verdict"] == cond["verdict"] and row["compensation"] == "false"
+        assert [int(x) for x in row["run_ids"].split()] == cond["run_ids"]
+        assert list(row) == list(cond)  # every key of the JSON row, in its order
+    assert client.get("/api/v1/campaigns/999/conditions.csv").status_code == 404
 
 
 def test_the_papers_published_calibration_is_a_preset_a_sensor_can_take(client: TestClient):
@@ -540,3 +567,16 @@ def test_the_papers_published_calibration_is_a_preset_a_sensor_can_take(client: 
         "not a sensor",
     )
     assert client.get(f"/api/v1/devices/{robot['id']}/calibrations").json()["total"] == 0
+
+
+def test_a_malformed_multipart_body_is_a_422_naming_the_body(client: TestClient) -> None:
+    """Found by the stateful fuzzing: a part without headers was Starlette's bare 400."""
+    sensor = _sim_sensor(client)
+    r = client.post(
+        f"/api/v1/devices/{sensor['id']}/calibrations/upload",
+        content=b"--xyz\r\n#n\\--xyz--\r\n",
+        headers={"Content-Type": "multipart/form-data; boundary=xyz"},
+    )
+    body = _problem(r, 422, "body:")
+    assert body["type"] == "/problems/invalid-body"
+    assert client.get(f"/api/v1/devices/{sensor['id']}/calibrations").json()["total"] == 0

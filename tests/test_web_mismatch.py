@@ -344,6 +344,18 @@ def test_page_renders_verdict_tables_and_overlays_and_pdf_has_the_section(
     assert {"recorded", "baseline", "final", "residual_baseline"} <= set(data["overlay"]["sensor"])
     assert data["api_url"] == f"/api/v1/campaigns/{cid}/mismatch"
     assert len(data["runs"]) == 2
+    # people see degrees (app.vocabulary), the API keeps SI: the same position, two units
+    api = client.get(f"/api/v1/campaigns/{cid}/mismatch").json()["result"]
+    assert api["units"]["channels"]["position"] == "rad"
+    assert data["units"]["position"] == "°" and data["units"]["velocity"] == "°/s"
+    assert data["noise_floor"]["position"] == pytest.approx(
+        api["noise_floor"]["position"] * 180 / math.pi
+    )
+    pos = data["overlay"]["position"]["recorded"]
+    assert max(abs(v) for v in pos if v is not None) > 5.0  # tens of degrees, not 0.3 rad
+    base = page[page.index('id="baseline-table"') :]
+    base = base[: base.index("</table>")]
+    assert "contact_angle_rad" in base and "<td>°</td>" in base and "<td>rad</td>" not in base
 
     # no-JS form post: 303 back to the page
     r = client.post(f"/runs/{rid}/mismatch", follow_redirects=False)

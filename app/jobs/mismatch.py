@@ -38,7 +38,7 @@ from app.jobs import campaigns as cj
 from app.jobs.recordings import run_to_bundle
 from app.storage import repository as repo
 from app.storage.records import Campaign, Run
-from app.vocabulary import MISMATCH_CHANNELS
+from app.vocabulary import MISMATCH_CHANNELS, shown, shown_unit
 
 MISMATCH_KEY = "mismatch"
 #: An analysis queued or running for longer than this (s) is considered lost (e.g. the worker
@@ -404,17 +404,20 @@ def effect_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     for e in result.get("effects") or []:
         info = CANDIDATES.get(e["id"])
         params = []
-        for name, value in (e.get("parameters") or {}).items():
-            unit = (e.get("units") or {}).get(name, "")
+        for name, value_si in (e.get("parameters") or {}).items():
+            # angles in degrees for people (app.vocabulary); the JSON result stays SI
+            unit_si = (e.get("units") or {}).get(name, "")
+            value, unit = shown(value_si, unit_si)
+            sd, _ = shown((e.get("uncertainty") or {}).get(name), unit_si)
             pl = (e.get("plausibility") or {}).get(name) or {}
-            rng = pl.get("range") or [None, None]
+            rng, _ = shown(list(pl.get("range") or [None, None]), unit_si)
             params.append(
                 {
                     "name": name,
                     "value": value,
-                    "sd": (e.get("uncertainty") or {}).get(name),
+                    "sd": sd,
                     "unit": unit,
-                    "text": f"{fmt(value, 4)} ± {fmt((e.get('uncertainty') or {}).get(name), 2)}"
+                    "text": f"{fmt(value, 4)} ± {fmt(sd, 2)}"
                     + (f" {unit}" if unit and unit != "1" else ""),
                     "range": f"{fmt(rng[0])}–{fmt(rng[1])}" if pl else "—",
                     "plausible": pl.get("plausible"),
@@ -428,9 +431,9 @@ def effect_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "refined_form": bool(e.get("refined_form")),
                 "delta_bic": e.get("delta_bic"),
                 "held_out_gain": e.get("held_out_gain"),
-                "magnitude": e.get("magnitude"),
+                "magnitude": shown(e.get("magnitude"), e.get("magnitude_unit", ""))[0],
                 "magnitude_definition": e.get("magnitude_definition", ""),
-                "magnitude_unit": e.get("magnitude_unit", ""),
+                "magnitude_unit": shown_unit(e.get("magnitude_unit", ""))[1],
                 "explanation": e.get("explanation", ""),
                 "parameters": params,
                 "plausible": all(p["plausible"] is not False for p in params),
@@ -444,14 +447,15 @@ def rms_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     units = (result.get("units") or {}).get("channels") or {}
     out = []
     for ch in result.get("noise_floor") or {}:
+        unit_si = units.get(ch, "")
         out.append(
             {
                 "channel": ch,
                 "label": CHANNEL_LABELS.get(ch, ch),
-                "unit": units.get(ch, ""),
-                "before": (result.get("rms_before") or {}).get(ch),
-                "after": (result.get("rms_after") or {}).get(ch),
-                "noise": result["noise_floor"][ch],
+                "unit": shown_unit(unit_si)[1],
+                "before": shown((result.get("rms_before") or {}).get(ch), unit_si)[0],
+                "after": shown((result.get("rms_after") or {}).get(ch), unit_si)[0],
+                "noise": shown(result["noise_floor"][ch], unit_si)[0],
                 "ratio": (result.get("rms_after_over_noise") or {}).get(ch),
             }
         )

@@ -26,10 +26,17 @@ __all__ = [
 
 
 def campaign_report_pdf(
-    session: Session, campaign_id: int, *, generated_at: datetime | None = None
+    session: Session,
+    campaign_id: int,
+    *,
+    generated_at: datetime | None = None,
+    compare_with: int | None = None,
 ) -> tuple[ReportData, bytes]:
-    """The campaign's report data and PDF bytes (NotFoundError for an unknown id)."""
-    data = campaign_report_data(session, campaign_id, generated_at=generated_at)
+    """The campaign's report data and PDF bytes (NotFoundError for an unknown id); with
+    ``compare_with`` a section compares this campaign against that one."""
+    data = campaign_report_data(
+        session, campaign_id, generated_at=generated_at, compare_with=compare_with
+    )
     return data, render_pdf(data)
 
 

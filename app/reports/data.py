@@ -288,6 +288,9 @@ class ReportData:
     attachments: dict[str, bytes] = field(default_factory=dict)
     mismatch: MismatchInfo | None = None
     evidence: Evidence | None = None
+    #: campaign against campaign (:func:`app.services.compare.campaign_comparison`, this
+    #: campaign as B) when the report was asked for one; printed as its own section
+    comparison: dict[str, Any] | None = None
 
     @property
     def subject(self) -> str:

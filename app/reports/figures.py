@@ -421,6 +421,43 @@ def allowable_drift_svg(result: dict[str, Any]) -> Figure:
 
 
 @_locked
+def comparison_svg(cmp: dict[str, Any]) -> Figure:
+    """Campaign against campaign: steady-state force (N, mean ± 1 SD) against drift rate
+    (mA/s) per compensation mode, campaign A dashed, B solid."""
+    with rc_context(_RC):
+        fig = Figure(figsize=(WIDTH_IN, 2.6), layout="constrained")
+        ax = fig.subplots()
+        for side, ls, marker in (("a", "--", "o"), ("b", "-", "s")):
+            for comp, color in ((False, COLOR_OFF), (True, COLOR_ON)):
+                pts = sorted(
+                    (r["drift_ma_s"], r[side]["force_mean_n"], r[side]["force_sd_n"] or 0.0)
+                    for r in cmp["conditions"]
+                    if r["compensation"] == comp
+                    and r[side] is not None
+                    and r[side]["force_mean_n"] is not None
+                )
+                if not pts:
+                    continue
+                d, f, sd = zip(*pts, strict=True)
+                ax.errorbar(
+                    d,
+                    f,
+                    sd,
+                    ls=ls,
+                    marker=marker,
+                    ms=3.5,
+                    capsize=3,
+                    color=color,
+                    label=f"{side.upper()}: campaign {cmp[side]['campaign_id']}, {_label(comp)}",
+                )
+        ax.set_xlabel("injected current drift rate (mA/s)")
+        ax.set_ylabel("steady-state force (N)")
+        ax.grid(True)
+        ax.legend(loc="best")
+        return _finish(fig)
+
+
+@_locked
 def cv_curve_svg(cv: dict[str, Any]) -> Figure:
     """Fig. 8 style: cross-validated MSE ((°/s)², log scale) vs L-BFGS iteration."""
     it = np.asarray(cv.get("curve_iterations", []), dtype=float)

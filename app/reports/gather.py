@@ -55,6 +55,7 @@ from app.reports.data import (
     Trace,
 )
 from app.services import summaries
+from app.services.compare import campaign_comparison
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError, StorageError
 from app.storage.records import Campaign, Device, Run
@@ -619,9 +620,14 @@ def campaign_report_data(
     *,
     generated_at: datetime | None = None,
     commit: str | None = None,
+    compare_with: int | None = None,
 ) -> ReportData:
-    """Everything the campaign report shows (raises NotFoundError for an unknown id)."""
+    """Everything the campaign report shows (raises NotFoundError for an unknown id); with
+    ``compare_with``, also this campaign against that one (a section of its own)."""
     campaign = repo.get_campaign(session, campaign_id)
+    comparison = (
+        None if compare_with is None else campaign_comparison(session, compare_with, campaign_id)
+    )
     every = cj.all_runs(session, campaign_id)
     runs = cj.latest_attempts(every)
     superseded = len(every) - len(runs)
@@ -645,6 +651,7 @@ def campaign_report_data(
     blob = _results_json(
         _payload("campaign", campaign, region, summaries_, conditions, allowable, model, integrity)
         | _mismatch_payload(mismatch)
+        | ({} if comparison is None else {"comparison": comparison})
     )
     digest = hashlib.sha256(blob).hexdigest()
     ev = evidence_of(session, campaign.id, runs)
@@ -677,6 +684,7 @@ def campaign_report_data(
         attachments={RESULTS_ATTACHMENT: blob},
         mismatch=mismatch,
         evidence=ev,
+        comparison=comparison,
     )
 
 

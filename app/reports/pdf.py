@@ -30,7 +30,7 @@ from app.analysis.iso15066 import (
     LIMIT_TABLE,
     BodyRegion,
 )
-from app.reports import figures
+from app.reports import compare_section, figures
 from app.reports.data import CalibrationInfo, DeviceInfo, MismatchInfo, ReportData, RunSummary
 
 _FONT_DIR = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
@@ -71,11 +71,15 @@ MISMATCH_SECTION = "Sim-vs-real mismatch"
 
 def sections_for(data: ReportData) -> tuple[str, ...]:
     """The numbered headings of ``data``'s report: :data:`CAMPAIGN_SECTIONS`, with
-    ":data:`MISMATCH_SECTION`" inserted as section 9 when a mismatch analysis is stored."""
-    if data.mismatch is None:
+    ":data:`MISMATCH_SECTION`" inserted as section 9 when a mismatch analysis is stored, and a
+    comparison section before the data integrity when the report compares two campaigns."""
+    if data.mismatch is None and data.comparison is None:
         return CAMPAIGN_SECTIONS
     titles = [t.split(" ", 1)[1] for t in CAMPAIGN_SECTIONS]
-    titles = [*titles[:8], MISMATCH_SECTION, *titles[8:]]
+    extra = [] if data.mismatch is None else [MISMATCH_SECTION]
+    if data.comparison is not None:
+        extra.append(f"Comparison with campaign {data.comparison['a']['campaign_id']}")
+    titles = [*titles[:8], *extra, *titles[8:]]
     return tuple(f"{i + 1} {t}" for i, t in enumerate(titles))
 
 
@@ -1747,6 +1751,8 @@ def render_pdf(data: ReportData) -> bytes:
     _allowable(pdf)
     _model(pdf)
     _mismatch(pdf)
+    if data.comparison is not None:
+        compare_section.render(pdf, pdf.sections[-3])
     _integrity(pdf)
     _signoff(pdf)
     return bytes(pdf.output())

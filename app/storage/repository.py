@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from types import MappingProxyType
@@ -575,12 +576,34 @@ def get_campaign(session: Session, campaign_id: int) -> Campaign:
 
 
 def list_campaigns(
-    session: Session, *, status: str | None = None, limit: int = 50, offset: int = 0
+    session: Session,
+    *,
+    status: str | None = None,
+    name_contains: str | None = None,
+    device_id: int | None = None,
+    created_from_s: float | None = None,
+    created_before_s: float | None = None,
+    limit: int = 50,
+    offset: int = 0,
 ) -> Page[Campaign]:
-    """Campaigns, newest first (by id), optionally with one ``status``."""
+    """Campaigns, newest first (by id), optionally only those with one ``status``, a name
+    containing ``name_contains`` (case-insensitive, taken literally: ``%`` and ``_`` are not
+    wildcards), ``device_id`` as their robot or sensor, and created in
+    [``created_from_s``, ``created_before_s``) (Unix s)."""
     stmt = select(CampaignRow).order_by(CampaignRow.id.desc())
     if status is not None:
         stmt = stmt.where(CampaignRow.status == status)
+    if name_contains:
+        pattern = "%" + re.sub(r"([\\%_])", r"\\\1", name_contains) + "%"
+        stmt = stmt.where(CampaignRow.name.ilike(pattern, escape="\\"))
+    if device_id is not None:
+        stmt = stmt.where(
+            (CampaignRow.robot_device_id == device_id) | (CampaignRow.sensor_device_id == device_id)
+        )
+    if created_from_s is not None:
+        stmt = stmt.where(CampaignRow.created_at >= created_from_s)
+    if created_before_s is not None:
+        stmt = stmt.where(CampaignRow.created_at < created_before_s)
     return _page(session, stmt, campaign_record, limit=limit, offset=offset)
 
 

@@ -8,7 +8,7 @@
 - :mod:`app.web.schemas` — Pydantic v2 request/response models;
 - :mod:`app.web.routes` — one router per domain (campaigns, runs, series, bundles, models,
   devices, reports, assets); handlers call repository / job functions, never SQL;
-- :mod:`app.web.downsample` — a pure helper used by the routes (the campaign summaries the
-  pages, the API and the PDF share are :mod:`app.services.summaries`);
+- the pure helpers the routes share with the PDF live in :mod:`app.services`
+  (``downsample``: display downsampling; ``summaries``: the campaign summaries);
 - :mod:`app.web.cli` — ``serve``, ``worker`` and ``db upgrade`` Typer commands.
 """

@@ -5,7 +5,8 @@ is RFC 9457 problem+json, :mod:`app.web.problems`). :func:`install_problem_opena
 the generated document once: each operation lists 422 (bad input), 500 (internal error, a
 request id), 401 and 403 (no or a too-low credential; every operation but the health check,
 which declares ``security: []``; the document's ``bearer`` scheme is an API token), 404 where
-its path names a resource (``{…_id}``), 409 where it changes state
+its path names a resource (``{…_id}``) or its query does (``openapi_extra`` :data:`NAMES_RECORDS`),
+409 where it changes state
 (POST/PUT/PATCH/DELETE: a campaign or run not in a state that allows it) or names a resource
 (a result its data cannot give yet) and 413 where it takes
 an upload, each with the ``Problem`` schema under ``application/problem+json``.
@@ -62,6 +63,10 @@ ERROR_DESCRIPTIONS = {
 
 _CHANGES_STATE = {"post", "put", "patch", "delete"}
 
+#: ``openapi_extra`` key of an operation whose *query* names stored records (e.g.
+#: ``/compare/campaigns?a=&b=``): it answers 404 for an unknown one, as a path id would.
+NAMES_RECORDS = "x-names-records"
+
 
 #: Operations anyone may call (app.web.auth.PUBLIC_PATHS under /api/v1).
 _PUBLIC = {"/api/v1/health"}
@@ -71,7 +76,7 @@ def _error_codes(path: str, method: str, operation: dict) -> list[str]:
     codes = ["422", "500"]
     if path not in _PUBLIC:
         codes += ["401", "403"]
-    if "{" in path:
+    if "{" in path or operation.pop(NAMES_RECORDS, False):
         codes.append("404")
     if method in _CHANGES_STATE and path not in _PUBLIC:
         codes.append("429")

@@ -77,13 +77,14 @@ async def _api_problem(request: Request, exc: ApiProblem) -> JSONResponse:
     return problem_response(request, exc.status, exc.slug, exc.title, exc.detail, **exc.extensions)
 
 
-#: FastAPI's answer to a body it cannot decode at all (e.g. bytes that are not UTF-8 under
-#: ``Content-Type: application/json``), turned into a 422 that says where.
-_UNPARSEABLE_BODY = "There was an error parsing the body"
+#: FastAPI's and Starlette's answers to a body they cannot decode at all (bytes that are not
+#: UTF-8 under ``Content-Type: application/json``; a multipart body whose parts are not
+#: well-formed), turned into a 422 that says where.
+_UNPARSEABLE_BODY = ("There was an error parsing the body", "Invalid multipart data.")
 
 
 async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-    if exc.status_code == 400 and str(exc.detail) == _UNPARSEABLE_BODY:
+    if exc.status_code == 400 and str(exc.detail) in _UNPARSEABLE_BODY:
         ctype = request.headers.get("content-type", "(none)")
         return problem_response(
             request,

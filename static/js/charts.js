@@ -156,7 +156,7 @@
           cap.textContent = (anyDown ? "Downsampled (MinMaxLTTB): " : "All samples: ") + shown.toLocaleString("en") +
             " points shown of " + total.toLocaleString("en") + " samples in the visible range" +
             (range ? " " + range[0].toFixed(2) + "–" + range[1].toFixed(2) + " s" : "") +
-            ". Zoom to load more detail." + (missing.length ? " Not recorded in this run: " + missing.join(", ") + "." : "");
+            "." + (anyDown ? " Zoom to load more detail." : "") + (missing.length ? " Not recorded in this run: " + missing.join(", ") + "." : "");
         }
         chart.el.setAttribute("data-loaded", "1");
       }, function (err) { self.busy -= 1; throw err; });
@@ -372,7 +372,9 @@
     var layout = baseLayout({
       height: 360, hovermode: "closest",
       xaxis: { title: { text: "L-BFGS iteration" } },
-      yaxis: { title: { text: "training MSE ((deg/s)²)" }, type: "log" }
+      // ticks at the powers of ten only: Plotly's default log ticks label the 2s and 5s of
+      // every decade ("2, 1, 5, 2, 0.1, 5"), which reads as nonsense
+      yaxis: { title: { text: "training MSE ((deg/s)²)" }, type: "log", dtick: 1, exponentformat: "power" }
     });
     return Plotly.newPlot(el, [{ type: "scatter", mode: "lines", x: curve.x, y: curve.y, name: "MSE", line: { color: COLORS.blue } }], layout, CONFIG);
   }
@@ -402,11 +404,47 @@
     return Plotly.newPlot(el, traces, layout, CONFIG);
   }
 
+  // Runs overlaid: one figure, three rows sharing the time axis (linked by construction),
+  // one colour per run across the rows.
+  function overlay(cfg) {
+    var el = document.getElementById("chart-overlay");
+    if (!el) { return null; }
+    var palette = [COLORS.blue, COLORS.orange, COLORS.green, COLORS.red, COLORS.purple,
+                   COLORS.teal, COLORS.grey, COLORS.black];
+    var rows = ["current", "force", "position"];
+    var traces = [];
+    cfg.runs.forEach(function (run, i) {
+      rows.forEach(function (ch, j) {
+        var d = run.channels[ch];
+        traces.push({
+          type: "scatter", mode: "lines", x: d.t_s, y: d.values, name: run.label,
+          legendgroup: "run" + run.run_id, showlegend: j === 0,
+          xaxis: "x", yaxis: j === 0 ? "y" : "y" + (j + 1),
+          line: { color: palette[i % palette.length], width: 1.3 },
+          hovertemplate: "%{y:.4g} " + cfg.units[ch] + "<extra>run " + run.run_id + "</extra>"
+        });
+      });
+    });
+    var zero = { start: "run start", contact: "first contact", stop: "stop command" }[cfg.align];
+    var layout = baseLayout({
+      height: 760, hovermode: "x",
+      grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
+      xaxis: { title: { text: "time from " + zero + " (s)" } },
+      yaxis: { title: { text: cfg.labels.current + " (A)" } },
+      yaxis2: { title: { text: cfg.labels.force + " (N)" }, gridcolor: "#e5e7eb" },
+      yaxis3: { title: { text: cfg.labels.position + " (°)" }, gridcolor: "#e5e7eb" },
+      legend: { orientation: "h", x: 0, y: -0.12, yanchor: "top" }
+    });
+    return Plotly.newPlot(el, traces, layout, CONFIG).then(function () {
+      el.setAttribute("data-loaded", "1");
+    });
+  }
+
   function readJSON(id) {
     var el = document.getElementById(id);
     return el ? JSON.parse(el.textContent) : null;
   }
 
   window.DG = { runCharts: runCharts, fig10: fig10, fig9: fig9, allowable: allowable, cvCurve: cvCurve,
-                calibration: calibration, readJSON: readJSON };
+                calibration: calibration, overlay: overlay, readJSON: readJSON };
 })();

@@ -13,10 +13,19 @@ from fastapi import APIRouter
 
 def pages_router() -> APIRouter:
     """A fresh router with every HTML page (built per app, nothing shared)."""
-    from app.web.pages import account, campaigns, devices, mismatch, models, notes, runs
+    from app.web.pages import (
+        account,
+        campaigns,
+        compare,
+        devices,
+        mismatch,
+        models,
+        notes,
+        runs,
+    )
 
     router = APIRouter(include_in_schema=False)
-    for module in (account, campaigns, runs, models, devices, mismatch, notes):
+    for module in (account, campaigns, runs, models, devices, mismatch, notes, compare):
         router.include_router(module.router)
     return router
 

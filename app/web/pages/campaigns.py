@@ -7,6 +7,7 @@ back without its ``hx-trigger`` once the campaign is done, failed or cancelled.
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 from dataclasses import dataclass, field
 from typing import Annotated, Any
@@ -41,6 +42,7 @@ from app.web.pages.common import (
     see_other,
 )
 from app.web.schemas import CampaignIn
+from app.web.search import CampaignSearch, SearchError
 
 router = APIRouter(route_class=PageRoute)
 
@@ -249,12 +251,33 @@ def campaign_list(
     user: CurrentUser,
     page: Annotated[int, Query(ge=1, le=10**9)] = 1,
     status: Annotated[str | None, Query()] = None,
+    q: Annotated[str | None, Query()] = None,
+    device_id: Annotated[str | None, Query()] = None,
+    created_from: Annotated[str | None, Query()] = None,
+    created_to: Annotated[str | None, Query()] = None,
 ):
-    """Campaigns, newest first, ``PAGE_SIZE`` per page."""
+    """Campaigns, newest first, ``PAGE_SIZE`` per page; searched by name, device and creation
+    date (the same search as ``GET /api/v1/campaigns``; a value it cannot follow is a 422)."""
     status = status or None
-    p = repo.list_campaigns(session, status=status, limit=PAGE_SIZE, offset=(page - 1) * PAGE_SIZE)
+    try:
+        search = CampaignSearch(
+            q.strip() if q and q.strip() else None,
+            _device_id(device_id),
+            _day("created_from", created_from),
+            _day("created_to", created_to),
+        )
+    except (PageInputError, SearchError) as exc:
+        return render(request, "error.html", {"detail": str(exc)}, status_code=422)
+    p = repo.list_campaigns(
+        session,
+        status=status,
+        limit=PAGE_SIZE,
+        offset=(page - 1) * PAGE_SIZE,
+        **search.repo_kwargs(),
+    )
     rows = [{"campaign": c, "progress": cj.progress(session, c.id)} for c in p.items]
     n_pages = max(1, math.ceil(p.total / PAGE_SIZE))
+    keep = "&".join(x for x in (f"status={status}" if status else "", search.query()) if x)
     return render(
         request,
         "campaigns/list.html",
@@ -264,9 +287,29 @@ def campaign_list(
             "page": page,
             "n_pages": n_pages,
             "status": status,
+            "search": search,
+            "keep": keep,
+            "devices": repo.list_devices(session, limit=repo.MAX_PAGE_SIZE).items,
             "preset_labels": PRESET_LABELS,
         },
     )
+
+
+def _device_id(text: str | None) -> int | None:
+    if not text:
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise PageInputError(f"query.device_id: {text!r} is not a device id")
+    return int(text)
+
+
+def _day(name: str, text: str | None) -> dt.date | None:
+    if not text:
+        return None
+    try:
+        return dt.date.fromisoformat(text)
+    except ValueError:
+        raise PageInputError(f"query.{name}: {text!r} is not a date (YYYY-MM-DD)") from None
 
 
 @router.get("/campaigns/new")

@@ -18,6 +18,7 @@ from fastapi import APIRouter, Request
 
 from app.jobs import mismatch as mj
 from app.storage import repository as repo
+from app.vocabulary import shown, shown_unit
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import PageRoute, clean, is_htmx, render, see_other
 
@@ -78,26 +79,37 @@ def _result_context(entry: dict[str, Any], api_url: str) -> dict[str, Any]:
     ]
     packed = entry.get("overlays") or []
     default = _default_overlay(packed, result)
+    units_si = (result.get("units") or {}).get("channels") or {}
     chart = {
-        "overlay": _rounded(mj.unpack_overlays([default])[0]) if default else None,
+        "overlay": _shown(_rounded(mj.unpack_overlays([default])[0]), units_si)
+        if default
+        else None,
         "runs": [{"run": o.get("run"), "run_id": o.get("run_id")} for o in packed],
         "default_index": packed.index(default) if default else 0,
         "api_url": api_url,
-        "noise_floor": result.get("noise_floor") or {},
-        "units": (result.get("units") or {}).get("channels") or {},
+        "noise_floor": {
+            ch: shown(v, units_si.get(ch, ""))[0]
+            for ch, v in (result.get("noise_floor") or {}).items()
+        },
+        "units": {ch: shown_unit(u)[1] for ch, u in units_si.items()},
         "phases": result.get("phases") or {},
         "phase_names": result.get("phase_names") or {},
         "labels": mj.CHANNEL_LABELS,
         "located": windows,
     }
     base = result.get("baseline_parameters") or {}
+    base_units = (result.get("units") or {}).get("baseline_parameters") or {}
     base_rows = [
         {
             "name": k,
-            "value": v,
-            "sd": (result.get("baseline_uncertainty") or {}).get(k),
-            "final": (result.get("final_baseline_parameters") or {}).get(k),
-            "unit": ((result.get("units") or {}).get("baseline_parameters") or {}).get(k, ""),
+            "value": shown(v, base_units.get(k, ""))[0],
+            "sd": shown((result.get("baseline_uncertainty") or {}).get(k), base_units.get(k, ""))[
+                0
+            ],
+            "final": shown(
+                (result.get("final_baseline_parameters") or {}).get(k), base_units.get(k, "")
+            )[0],
+            "unit": shown_unit(base_units.get(k, ""))[1],
         }
         for k, v in base.items()
     ]
@@ -121,6 +133,15 @@ def _result_context(entry: dict[str, Any], api_url: str) -> dict[str, Any]:
         "chart": clean(chart),
         "fmt": mj.fmt,
     }
+
+
+def _shown(overlay: dict[str, Any], units_si: dict[str, str]) -> dict[str, Any]:
+    """The overlay's angle channels in degrees (every value list but the times)."""
+    out = dict(overlay)
+    for ch, d in overlay.items():
+        if isinstance(d, dict) and shown_unit(units_si.get(ch, ""))[0] != 1.0:
+            out[ch] = {k: (v if k == "t_s" else shown(v, units_si[ch])[0]) for k, v in d.items()}
+    return out
 
 
 def _default_overlay(packed: list[dict[str, Any]], result: dict[str, Any]):

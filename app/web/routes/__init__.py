@@ -11,6 +11,7 @@ def api_router() -> APIRouter:
         audit,
         bundles,
         campaigns,
+        compare,
         devices,
         meta,
         mismatch,
@@ -34,6 +35,7 @@ def api_router() -> APIRouter:
         mismatch,
         audit,
         notes,
+        compare,
     ):
         router.include_router(module.router)
     return router

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 from typing import Annotated, Any, Literal
 
 from fastapi import Query, Response, status
@@ -25,6 +26,7 @@ from app.web.schemas import (
     RequeueIn,
     RunOut,
 )
+from app.web.search import MAX_QUERY_CHARS, CampaignSearch, SearchError
 
 #: ``?status=`` filters: one of the known values, else a 422 naming ``query.status``
 RunStatusQuery = Annotated[Literal[RUN_STATUSES] | None, Query(alias="status")]  # type: ignore[valid-type]
@@ -55,9 +57,30 @@ def list_campaigns(
     page: PageDep,
     user: CurrentUser,
     status_: CampaignStatusQuery = None,
+    q: Annotated[
+        str | None, Query(max_length=MAX_QUERY_CHARS, description="part of the name")
+    ] = None,
+    device_id: Annotated[
+        int | None, Query(ge=1, description="the campaign's robot or sensor device")
+    ] = None,
+    created_from: Annotated[
+        dt.date | None, Query(description="first day of creation (UTC, included)")
+    ] = None,
+    created_to: Annotated[
+        dt.date | None, Query(description="last day of creation (UTC, included)")
+    ] = None,
 ) -> PageOut[CampaignOut]:
-    """Campaigns, newest first."""
-    p = repo.list_campaigns(session, status=status_, limit=page.limit, offset=page.offset)
+    """Campaigns, newest first; ``q``, ``device_id``, ``created_from`` and ``created_to``
+    search them (all given must hold)."""
+    try:
+        search = CampaignSearch(q, device_id, created_from, created_to)
+    except SearchError as exc:
+        raise ApiProblem(
+            422, "validation-error", "Invalid request", str(exc), field=exc.field
+        ) from None
+    p = repo.list_campaigns(
+        session, status=status_, limit=page.limit, offset=page.offset, **search.repo_kwargs()
+    )
     return PageOut(
         items=[CampaignOut.of(c) for c in p.items], total=p.total, limit=p.limit, offset=p.offset
     )
@@ -102,6 +125,29 @@ _FORCE_COLUMNS = (
     "transient_margin_n",
 )
 #: The columns of a campaign's verdict table (CSV), forces in N, speeds °/s, drifts mA/s.
+#: Columns of ``conditions.csv``: the keys of a condition-table row, in this order.
+CONDITION_COLUMNS = (
+    "speed_deg_s",
+    "drift_ma_s",
+    "compensation",
+    "n_runs",
+    "run_ids",
+    "n_invalid_excluded",
+    "invalid_run_ids",
+    "force_mean_n",
+    "force_sd_n",
+    "deformation_mean_mm",
+    "deformation_sd_mm",
+    "current_ss_mean_a",
+    "peak_force_max_n",
+    "quasi_static_limit_n",
+    "transient_limit_n",
+    "quasi_static_margin_min_n",
+    "transient_margin_min_n",
+    "verdict",
+    "body_region",
+    "limit_table",
+)
 VERDICT_COLUMNS = (
     "run_id",
     "index_in_campaign",
@@ -159,12 +205,48 @@ def campaign_verdicts_csv(campaign_id: int, session: SessionDep, user: CurrentUs
                 seals.get(r.id) or "",
             ]
         )
-    name = f"driftguard-campaign-{campaign.id}-verdicts.csv"
+    return _csv_response(buf.getvalue(), f"driftguard-campaign-{campaign.id}-verdicts.csv")
+
+
+def _csv_response(text: str, filename: str) -> Response:
     return Response(
-        buf.getvalue(),
+        text,
         media_type="text/csv; charset=utf-8",
-        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
     )
+
+
+def _csv_cell(value: Any) -> str:
+    """A condition-table value as CSV text: floats exactly (repr), lists space-separated,
+    booleans lowercase, None empty."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return " ".join(_csv_cell(v) for v in value)
+    return str(value)
+
+
+@router.get("/{campaign_id}/conditions.csv", response_class=Response)
+def campaign_conditions_csv(campaign_id: int, session: SessionDep, user: CurrentUser) -> Response:
+    """The per-condition table (Fig. 10: one row per speed × drift × compensation, as
+    ``GET .../verdicts``' ``conditions``) as CSV (UTF-8, comma separated; forces N,
+    deformations mm, currents A, speeds °/s, drifts mA/s; run ids space-separated)."""
+    import csv
+    import io
+
+    campaign = repo.get_campaign(session, campaign_id)
+    runs = cj.latest_attempts(cj.all_runs(session, campaign_id))
+    rows = summaries.condition_table(runs, campaign.body_region)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CONDITION_COLUMNS)
+    for row in rows:
+        w.writerow([_csv_cell(row.get(k)) for k in CONDITION_COLUMNS])
+    return _csv_response(buf.getvalue(), f"driftguard-campaign-{campaign.id}-conditions.csv")
 
 
 @router.post("/{campaign_id}/queue", response_model=CampaignOut, status_code=202)

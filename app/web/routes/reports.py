@@ -7,6 +7,9 @@ of :mod:`app.services.summaries`); the renderer is pure. An unknown id answers 4
 
 from __future__ import annotations
 
+from typing import Annotated
+
+from fastapi import Query
 from fastapi.responses import Response
 
 from app.reports import campaign_report_pdf, run_report_pdf
@@ -31,11 +34,20 @@ def _pdf_response(document_id: str, pdf: bytes) -> Response:
 
 
 @router.get("/campaigns/{campaign_id}/report.pdf", response_class=Response, responses=_PDF)
-def campaign_report(campaign_id: int, session: SessionDep, user: CurrentUser) -> Response:
+def campaign_report(
+    campaign_id: int,
+    session: SessionDep,
+    user: CurrentUser,
+    compare_with: Annotated[
+        int | None,
+        Query(ge=1, description="also compare this campaign against that one (a section)"),
+    ] = None,
+) -> Response:
     """ISO/TS 15066 compliance report of a campaign (PDF): system under test, device and
     calibration, limits, protocol, results with verdicts and margins, Fig. 9/10-style vector
-    plots, allowable drift, velocity-net model card, SHA-256 of every series, sign-off."""
-    data, pdf = campaign_report_pdf(session, campaign_id)
+    plots, allowable drift, velocity-net model card, SHA-256 of every series, sign-off; with
+    ``compare_with`` also this campaign against that one, condition by condition."""
+    data, pdf = campaign_report_pdf(session, campaign_id, compare_with=compare_with)
     return _pdf_response(data.document_id, pdf)
 
 

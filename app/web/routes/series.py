@@ -11,11 +11,11 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session
 
 from app.jobs import recordings
+from app.services.downsample import downsample
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError
 from app.storage.records import Run
 from app.web.deps import CurrentUser, SessionDep
-from app.web.downsample import downsample
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router
 from app.web.schemas import SeriesInfoOut, SeriesOut
