@@ -372,3 +372,43 @@ def test_filter_the_run_table_and_add_a_note(server: str, admin_password: str, p
     assert notes == ["Surrogate re-seated before the evaluation runs."], notes
     _shot(pg, "08-note")
     assert errors == [], errors
+
+
+@pytest.mark.parametrize("width", [768, 390])
+def test_pages_fit_a_tablet_and_a_phone(server: str, admin_password: str, browser, width) -> None:
+    """At 768 and 390 px no page is wider than the screen, the bar's links stay inside the
+    bar, and wide tables scroll inside their card (screenshots kept as artefacts)."""
+    if "summary" not in STATE:
+        pytest.skip("the main-path walk did not reach the summary")
+    ARTIFACTS.mkdir(exist_ok=True)
+    context = browser.new_context(viewport={"width": width, "height": 900})
+    pg = context.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda exc: errors.append(str(exc)))
+    try:
+        pg.goto(f"{server}/campaigns")
+        _sign_in(pg, admin_password)
+        cid = STATE["campaign_id"]
+        for name, url in (
+            ("campaigns", f"{server}/campaigns"),
+            ("campaign", f"{server}/campaigns/{cid}"),
+            ("summary", str(STATE["summary"])),
+            ("compare", f"{server}/compare/campaigns?a={cid}&b={cid}"),
+        ):
+            pg.goto(url)
+            pg.wait_for_load_state("networkidle")
+            over = pg.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+            assert over <= 1, f"{name} at {width} px is {over} px wider than the screen"
+            spill = pg.evaluate(
+                """() => {
+                  const bar = document.querySelector('.topbar').getBoundingClientRect();
+                  return [...document.querySelectorAll('.topbar nav a')]
+                    .map(a => a.getBoundingClientRect())
+                    .filter(r => r.bottom > bar.bottom + 0.5 || r.top < bar.top - 0.5).length;
+                }"""
+            )
+            assert spill == 0, f"{spill} nav links spill out of the bar on {name} at {width} px"
+            _shot(pg, f"{width}px-{name}")
+        assert errors == [], errors
+    finally:
+        context.close()

@@ -25,7 +25,19 @@
       xaxis: { gridcolor: "#e5e7eb", zeroline: false, showline: true, linecolor: "#9ca3af", ticks: "outside" },
       yaxis: { gridcolor: "#e5e7eb", zeroline: false, showline: true, linecolor: "#9ca3af", ticks: "outside" }
     };
-    return deepMerge(layout, extra || {});
+    layout = deepMerge(layout, extra || {});
+    if (window.innerWidth < 720) {
+      // on a narrow screen the toolbar sits over the title: give the title a line of its own
+      layout.margin.t = Math.max(layout.margin.t || 0, 64);
+      layout.margin.l = Math.min(layout.margin.l || 64, 52);
+      if (layout.legend && layout.legend.x > 1) {
+        // a legend beside the plot would leave it no width: put it below
+        layout.legend = { orientation: "h", x: 0, y: -0.3, yanchor: "top" };
+        layout.margin.r = 24;
+        layout.margin.b = Math.max(layout.margin.b || 0, 140);
+      }
+    }
+    return layout;
   }
 
   function deepMerge(a, b) {
