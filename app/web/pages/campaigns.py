@@ -34,9 +34,11 @@ from app.web import run_table
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import (
     PAGE_SIZE,
+    PageInputError,
     PageRoute,
     clean,
     is_htmx,
+    query_id,
     region,
     render,
     see_other,
@@ -171,10 +173,6 @@ def _number(name: str, text: str | None) -> float | None:
     return value
 
 
-class PageInputError(ValueError):
-    """A page's query that cannot be followed (answered 422 with the message)."""
-
-
 def _table_view(
     speed: str | None,
     drift: str | None,
@@ -262,7 +260,7 @@ def campaign_list(
     try:
         search = CampaignSearch(
             q.strip() if q and q.strip() else None,
-            _device_id(device_id),
+            query_id("device_id", device_id, "device"),
             _day("created_from", created_from),
             _day("created_to", created_to),
         )
@@ -293,14 +291,6 @@ def campaign_list(
             "preset_labels": PRESET_LABELS,
         },
     )
-
-
-def _device_id(text: str | None) -> int | None:
-    if not text:
-        return None
-    if not text.isdigit() or int(text) < 1:
-        raise PageInputError(f"query.device_id: {text!r} is not a device id")
-    return int(text)
 
 
 def _day(name: str, text: str | None) -> dt.date | None:

@@ -31,6 +31,23 @@ PAGE_SIZE = 20
 CHANNEL_LABELS: dict[str, str] = {k: c.label for k, c in CHANNELS.items()}
 
 
+class PageInputError(ValueError):
+    """A page's query that cannot be followed (answered 422 with the message)."""
+
+
+def query_id(name: str, text: str | None, what: str) -> int | None:
+    """A page query's record id (``what``: "device", "campaign"), None when empty.
+
+    Raises:
+        PageInputError: not a positive integer, naming ``query.<name>``.
+    """
+    if not text:
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise PageInputError(f"query.{name}: {text!r} is not a {what} id")
+    return int(text)
+
+
 def is_htmx(request: Request) -> bool:
     """Whether htmx sent the request (and wants a fragment)."""
     return request.headers.get("HX-Request") == "true"

@@ -15,17 +15,9 @@ from app.services.compare import (
 )
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, SessionDep
-from app.web.pages.common import PageRoute, render
+from app.web.pages.common import PageInputError, PageRoute, query_id, render
 
 router = APIRouter(route_class=PageRoute)
-
-
-def _campaign_id(name: str, text: str | None) -> int | None:
-    if not text:
-        return None
-    if not text.isdigit() or int(text) < 1:
-        raise ValueError(f"query.{name}: {text!r} is not a campaign id")
-    return int(text)
 
 
 @router.get("/compare/campaigns")
@@ -38,8 +30,8 @@ def compare_campaigns_page(
 ):
     """Choose two campaigns; with both, their per-condition forces side by side."""
     try:
-        a_id, b_id = _campaign_id("a", a), _campaign_id("b", b)
-    except ValueError as exc:
+        a_id, b_id = query_id("a", a, "campaign"), query_id("b", b, "campaign")
+    except PageInputError as exc:
         return render(request, "error.html", {"detail": str(exc)}, status_code=422)
     comparison = campaign_comparison(session, a_id, b_id) if a_id and b_id else None
     return render(
