@@ -412,3 +412,157 @@ def test_pages_fit_a_tablet_and_a_phone(server: str, admin_password: str, browse
         assert errors == [], errors
     finally:
         context.close()
+
+
+def _create_custom_campaign(pg, name: str) -> int:
+    """Fill the new-campaign form (custom: 4 and 8 °/s × 0 and 90 mA/s, compensation off, one
+    repetition, 2 s hold), queue it and wait until its progress says done; its id."""
+    pg.get_by_role("link", name="New campaign").first.click()
+    pg.wait_for_url("**/campaigns/new")
+    pg.get_by_label("Custom").check()
+    pg.get_by_label("Name").fill(name)
+    pg.get_by_label("Speeds (deg/s, comma-separated)", exact=True).fill("4, 8")
+    pg.get_by_label("Drift rates (mA/s, comma-separated)").fill("0, 90")
+    for mode, on in (("off", True), ("on", False)):
+        box = pg.locator(f"input[name=compensation][value={mode}]")
+        box.check() if on else box.uncheck()
+    pg.get_by_label("Repetitions per condition").fill("1")
+    pg.get_by_label("Hold after contact (s)").fill("2")
+    pg.get_by_role("button", name="Create and queue campaign").click()
+    pg.wait_for_url(re.compile(r".*/campaigns/\d+$"))
+    cid = int(pg.url.rstrip("/").rsplit("/", 1)[1])
+    pg.wait_for_selector(
+        '#campaign-progress[data-status="done"], #campaign-progress[data-status="failed"]',
+        timeout=CAMPAIGN_TIMEOUT_S * 1000,
+    )
+    status = pg.locator("#campaign-progress").get_attribute("data-status")
+    assert status == "done", pg.locator("#campaign-progress").inner_text()[:2000]
+    return cid
+
+
+def _run_ids(pg) -> list[int]:
+    """The run ids in the run table of the campaign page shown, in table order."""
+    paths = pg.eval_on_selector_all(
+        "table.runs tbody tr td:first-child a[href^='/runs/']", "els => els.map(e => e.pathname)"
+    )
+    return [int(p.rsplit("/", 1)[1]) for p in paths]
+
+
+def _fits(pg, what: str, width: int) -> None:
+    over = pg.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+    assert over <= 1, f"{what} at {width} px is {over} px wider than the screen"
+
+
+@pytest.mark.parametrize("width", [1440, 390])
+def test_the_engineers_walk(server: str, admin_password: str, browser, width, tmp_path) -> None:
+    """#14's walk, at a desk (1440 px) and on a phone (390 px): create two campaigns, filter a
+    run table, add a note, export the verdict CSV (and a table as shown), overlay three runs of
+    both campaigns, compare the campaigns, open /docs — with every request that leaves
+    127.0.0.1 refused (none is made) and no console error; screenshots of every step."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    context = browser.new_context(viewport={"width": width, "height": 900}, accept_downloads=True)
+    pg = context.new_page()
+    errors: list[str] = []
+    outside: list[str] = []
+    pg.on("pageerror", lambda exc: errors.append(f"{pg.url}: {exc}"))
+    pg.on("console", lambda m: errors.append(f"{pg.url}: {m.text}") if m.type == "error" else None)
+
+    def only_local(route) -> None:
+        if route.request.url.startswith(server):
+            route.continue_()
+        else:
+            outside.append(route.request.url)
+            route.abort()
+
+    pg.route("**/*", only_local)
+    n = iter(range(1, 100))
+
+    def shot(name: str) -> None:
+        pg.screenshot(
+            path=str(ARTIFACTS / f"walk-{width}px-{next(n):02d}-{name}.png"), full_page=True
+        )
+
+    try:
+        pg.goto(f"{server}/campaigns")
+        _sign_in(pg, admin_password)
+        pg.wait_for_url("**/campaigns")
+        a = _create_custom_campaign(pg, f"cell check {width} px, last month")
+        pg.goto(f"{server}/campaigns")
+        b = _create_custom_campaign(pg, f"cell check {width} px, this week")
+        _fits(pg, "the campaign page", width)
+        shot("campaign-done")
+
+        # filter the run table of B to one speed
+        rows = pg.locator("table.runs tbody tr")
+        n_all = rows.count()
+        assert n_all == 4
+        pg.select_option("select[name=speed]", index=1)
+        pg.get_by_role("button", name="Apply").click()
+        pg.wait_for_url(f"**/campaigns/{b}?*")
+        assert rows.count() == 2
+        assert "2 of 4 runs match" in pg.locator("#runs-filtered").inner_text()
+        shot("runs-filtered")
+
+        # a note on campaign B
+        pg.get_by_label("Add a note").fill(f"Walk at {width} px: surrogate re-seated.")
+        pg.get_by_role("button", name="Add note").click()
+        pg.wait_for_url(f"**/campaigns/{b}#notes")
+        assert pg.locator("#notes .note-text").all_inner_texts() == [
+            f"Walk at {width} px: surrogate re-seated."
+        ]
+        shot("note")
+        b_runs = _run_ids(pg)
+        # the verdict table as CSV (the server's), and the results table as shown (the page's)
+        pg.goto(f"{server}/campaigns/{b}/summary")
+        with pg.expect_download() as info:
+            pg.locator("#verdicts-csv-link").click()
+        path = tmp_path / "verdicts.csv"
+        info.value.save_as(str(path))
+        lines = path.read_text().splitlines()
+        assert len(lines) == 5 and "verdict" in lines[0], lines[:2]
+        with pg.expect_download() as info:
+            pg.locator("a[data-csv-for=results-table]").click()
+        shown = tmp_path / "results.csv"
+        info.value.save_as(str(shown))
+        table = shown.read_text(encoding="utf-8-sig").splitlines()
+        assert len(table) == 1 + pg.locator("#results-table tbody tr").count()
+        _fits(pg, "the summary", width)
+        shot("summary")
+
+        # overlay three runs: two of A, one of B, aligned at first contact
+        pg.goto(f"{server}/campaigns/{a}")
+        a_runs = _run_ids(pg)
+        three = [*a_runs[:2], b_runs[0]]
+        pg.goto(f"{server}/compare/runs")
+        pg.get_by_label("Run ids").fill(", ".join(map(str, three)))
+        pg.select_option("select[name=align]", "contact")
+        pg.get_by_role("button", name="Overlay").click()
+        pg.wait_for_url("**/compare/runs?*")
+        pg.wait_for_selector('#chart-overlay[data-loaded="1"]', timeout=30_000)
+        assert _traces(pg, "#chart-overlay") == 9  # three runs × current, force, position
+        assert "limit 160 N" in pg.locator("#chart-overlay").inner_text()  # short on a phone
+        assert pg.locator("#overlay-pdf").count() == 1
+        _fits(pg, "the overlay", width)
+        shot("overlay")
+
+        # campaign B against campaign A
+        pg.goto(f"{server}/campaigns/{b}/summary")
+        pg.locator("#compare-link").click()
+        pg.wait_for_url("**/compare/campaigns?*")
+        pg.select_option("select[name=a]", str(a))
+        pg.select_option("select[name=b]", str(b))
+        pg.get_by_role("button", name="Compare").click()
+        pg.wait_for_url(f"**/compare/campaigns?a={a}&b={b}*")
+        assert pg.locator("#compare-table tbody tr").count() == 4
+        _fits(pg, "the comparison", width)
+        shot("compare")
+
+        # the API documentation, drawn from local files
+        pg.goto(f"{server}/docs")
+        pg.wait_for_selector(".swagger-ui .info .title", timeout=30_000)
+        assert pg.locator(".opblock").count() > 20
+        shot("docs")
+        assert outside == [], outside
+        assert errors == [], errors
+    finally:
+        context.close()

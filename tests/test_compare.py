@@ -213,3 +213,63 @@ def test_the_campaign_report_prints_the_comparison_when_asked(web_client):
     assert missing.status_code == 404
     page = client.get("/compare/campaigns", params={"a": a, "b": b}).text
     assert f'href="/api/v1/campaigns/{b}/report.pdf?compare_with={a}"' in page
+
+
+def test_the_campaign_report_prints_overlaid_runs_when_asked(web_client):
+    """``report.pdf?overlay_runs=&overlay_align=`` adds a section: the runs (of this and another
+    campaign) with each one's time zero, the region limit on the force panel, and the figure;
+    the overlay page links to it; bad parameters are 422 naming them, nothing half-made."""
+    import io
+    import json
+
+    import pypdf
+
+    client = web_client
+    sign_in(client)
+    ids = [
+        client.post(
+            "/api/v1/campaigns", json={"name": n, **SHORT, "drifts_ma_s": [0.0, 90.0]}
+        ).json()["id"]
+        for n in ("this week", "last month")
+    ]
+    runs = [r for cid in ids for r in client.get(f"/api/v1/campaigns/{cid}/runs").json()["items"]]
+    chosen = [runs[0]["id"], runs[1]["id"], runs[-1]["id"]]
+    q = ",".join(map(str, chosen))
+    ov = client.get("/api/v1/compare/runs", params={"ids": q, "align": "stop"}).json()
+    from app.analysis.iso15066 import get_region
+
+    forearm = get_region("lower_arm_wrist")
+    assert ov["force_limits"] == [
+        {
+            "body_region": "lower_arm_wrist",
+            "label": f"{forearm.name} quasi-static limit 160 N",
+            "force_n": 160.0,
+        }
+    ]
+    r = client.get(
+        f"/api/v1/campaigns/{ids[0]}/report.pdf",
+        params={"overlay_runs": q, "overlay_align": "stop"},
+    )
+    assert r.status_code == 200 and r.headers["content-type"] == "application/pdf"
+    reader = pypdf.PdfReader(io.BytesIO(r.content))
+    titles = [o.title for o in reader.outline if not isinstance(o, list)]
+    assert "9 Overlaid runs" in titles and titles[-2:] == ["10 Data integrity", "11 Sign-off"]
+    text = "\n".join(p.extract_text() for p in reader.pages)
+    section = text[text.rindex("9 Overlaid runs\n") : text.rindex("10 Data integrity")]
+    for run in ov["runs"]:
+        assert f"{run['t_ref_s']:.3f}" in section
+        assert run["campaign_name"] in section
+    assert f"Runs {', '.join(map(str, chosen))} overlaid" in section
+    # the overlay is sealed in the results attachment (no traces: those are hashed series)
+    blob = json.loads(reader.attachments["results.json"][0])
+    assert [x["run_id"] for x in blob["overlay"]["runs"]] == chosen
+    assert "channels" not in blob["overlay"]["runs"][0]
+    for params, field in (
+        ({"overlay_runs": "3,x"}, "query.overlay_runs"),
+        ({"overlay_runs": q, "overlay_align": "middle"}, "query.overlay_align"),
+    ):
+        bad = client.get(f"/api/v1/campaigns/{ids[0]}/report.pdf", params=params)
+        assert bad.status_code == 422 and field in bad.json()["detail"], bad.text
+    page = client.get("/compare/runs", params={"ids": q, "align": "stop"}).text
+    expected = f"/api/v1/campaigns/{runs[0]['campaign_id']}/report.pdf?overlay_runs="
+    assert 'id="overlay-pdf"' in page and expected in page

@@ -580,3 +580,41 @@ def test_a_malformed_multipart_body_is_a_422_naming_the_body(client: TestClient)
     body = _problem(r, 422, "body:")
     assert body["type"] == "/problems/invalid-body"
     assert client.get(f"/api/v1/devices/{sensor['id']}/calibrations").json()["total"] == 0
+
+
+def test_every_timestamp_has_an_iso_8601_utc_companion(client: TestClient) -> None:
+    """Each ``*_at`` float (Unix s) of a JSON record sits beside ``*_at_utc``: the same
+    instant as ISO 8601 with its UTC offset; the OpenAPI schema lists the companions too."""
+    from datetime import datetime
+
+    campaign = _done_campaign(client)
+    run = _runs(client, campaign["id"])[0]
+    note = client.post(f"/api/v1/runs/{run['id']}/notes", json={"text": "seen"}).json()
+    audit = client.get("/api/v1/audit?limit=1").json()["items"][0]
+    device = _sim_sensor(client)
+    pairs = [
+        (campaign, "created_at"),
+        (campaign, "updated_at"),
+        (run, "queued_at"),
+        (run, "started_at"),
+        (run, "finished_at"),
+        (device, "created_at"),
+        (note, "at_s"),
+        (audit, "at"),
+    ]
+    for record, key in pairs:
+        companion = key.removesuffix("_s") + "_utc" if key == "at_s" else key + "_utc"
+        text = record[companion]
+        assert text.endswith("+00:00"), (key, text)
+        assert datetime.fromisoformat(text).timestamp() == pytest.approx(record[key], abs=1e-6)
+    unqueued = client.post(
+        "/api/v1/campaigns", json={"name": "u", **SHORT, "drifts_ma_s": [0.0], "queue": False}
+    ).json()
+    idle = _runs(client, unqueued["id"])[0]
+    assert idle["started_at"] is None and idle["started_at_utc"] is None
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    for name, schema in schemas.items():
+        props = schema.get("properties", {})
+        for key in props:
+            if key.endswith("_at"):
+                assert key + "_utc" in props, f"{name}.{key} has no ISO 8601 companion"

@@ -31,11 +31,19 @@ def campaign_report_pdf(
     *,
     generated_at: datetime | None = None,
     compare_with: int | None = None,
+    overlay_runs: list[int] | None = None,
+    overlay_align: str = "contact",
 ) -> tuple[ReportData, bytes]:
     """The campaign's report data and PDF bytes (NotFoundError for an unknown id); with
-    ``compare_with`` a section compares this campaign against that one."""
+    ``compare_with`` a section compares this campaign against that one, with ``overlay_runs``
+    a section overlays those runs at ``overlay_align`` (OverlayError for a bad alignment)."""
     data = campaign_report_data(
-        session, campaign_id, generated_at=generated_at, compare_with=compare_with
+        session,
+        campaign_id,
+        generated_at=generated_at,
+        compare_with=compare_with,
+        overlay_runs=overlay_runs,
+        overlay_align=overlay_align,
     )
     return data, render_pdf(data)
 

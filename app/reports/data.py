@@ -291,6 +291,9 @@ class ReportData:
     #: campaign against campaign (:func:`app.services.compare.campaign_comparison`, this
     #: campaign as B) when the report was asked for one; printed as its own section
     comparison: dict[str, Any] | None = None
+    #: runs overlaid (:func:`app.services.compare.run_overlay`) when the report was asked for
+    #: them; printed as its own section
+    overlay: dict[str, Any] | None = None
 
     @property
     def subject(self) -> str:

@@ -15,6 +15,7 @@ import io
 import itertools
 import math
 import re
+import textwrap
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -454,6 +455,60 @@ def comparison_svg(cmp: dict[str, Any]) -> Figure:
         ax.set_ylabel("steady-state force (N)")
         ax.grid(True)
         ax.legend(loc="best")
+        return _finish(fig)
+
+
+#: Line colours of overlaid runs (one per run, in the order asked; as the web overlay).
+OVERLAY_COLORS = (
+    "#1f5fa8",
+    "#d9730d",
+    "#2e8540",
+    "#b03a2e",
+    "#6f42c1",
+    "#138d90",
+    "#7f7f7f",
+    "#222222",
+)
+_ZERO = {"start": "run start", "contact": "first contact", "stop": "stop command"}
+
+
+@_locked
+def overlay_svg(overlay: dict[str, Any]) -> Figure:
+    """Runs overlaid (:func:`app.services.compare.run_overlay`): measured current (A), contact
+    force (N, with each tested region's quasi-static limit) and joint-1 position (°) against
+    time (s) from each run's start, first contact or stop command; one colour per run."""
+    rows = ("current", "force", "position")
+    with rc_context(_RC):
+        fig = Figure(figsize=(WIDTH_IN, 5.2), layout="constrained")
+        axes = fig.subplots(3, 1, sharex=True)
+        for i, run in enumerate(overlay["runs"]):
+            color = OVERLAY_COLORS[i % len(OVERLAY_COLORS)]
+            for ax, ch in zip(axes, rows, strict=True):
+                d = run["channels"][ch]
+                ax.plot(
+                    *decimate(np.asarray(d["t_s"], float), [_nan(v) for v in d["values"]]),
+                    color=color,
+                    lw=0.9,
+                    label=f"run {run['run_id']}" if ch == "current" else None,
+                )
+        for limit in overlay.get("force_limits") or []:
+            axes[1].axhline(limit["force_n"], color=COLOR_LIMIT, ls="--", lw=0.7)
+            axes[1].annotate(
+                limit["label"],
+                (1.0, limit["force_n"]),
+                xycoords=("axes fraction", "data"),
+                ha="right",
+                va="bottom",
+                fontsize=6,
+            )
+        units = overlay["units"]
+        for ax, ch in zip(axes, rows, strict=True):
+            ax.set_ylabel(textwrap.fill(f"{overlay['labels'][ch]} ({units[ch]})", 24))
+            ax.grid(True)
+        fig.align_ylabels(axes)
+        axes[-1].set_xlabel(f"time from {_ZERO.get(overlay['align'], overlay['align'])} (s)")
+        if overlay["runs"]:
+            fig.legend(loc="outside upper center", ncols=min(8, len(overlay["runs"])))
         return _finish(fig)
 
 

@@ -55,7 +55,7 @@ from app.reports.data import (
     Trace,
 )
 from app.services import summaries
-from app.services.compare import campaign_comparison
+from app.services.compare import campaign_comparison, run_overlay
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError, StorageError
 from app.storage.records import Campaign, Device, Run
@@ -547,6 +547,24 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+#: Samples per overlaid channel fetched for print (as ``figures.MAX_POINTS`` decimates to).
+OVERLAY_PRINT_POINTS = 1200
+
+
+def _overlay_payload(overlay: dict[str, Any]) -> dict[str, Any]:
+    """What the results attachment keeps of an overlay: the runs and their time zeros (the
+    traces themselves are in the runs' series, hashed in the integrity section)."""
+    return {
+        "align": overlay["align"],
+        "runs": [
+            {k: r[k] for k in ("run_id", "campaign_id", "label", "t_ref_s", "body_region")}
+            for r in overlay["runs"]
+        ],
+        "unaligned": overlay["unaligned"],
+        "force_limits": overlay["force_limits"],
+    }
+
+
 def _results_json(payload: dict[str, Any]) -> bytes:
     return json.dumps(payload, sort_keys=True, indent=1, default=_json_default).encode("utf-8")
 
@@ -621,12 +639,20 @@ def campaign_report_data(
     generated_at: datetime | None = None,
     commit: str | None = None,
     compare_with: int | None = None,
+    overlay_runs: list[int] | None = None,
+    overlay_align: str = "contact",
 ) -> ReportData:
     """Everything the campaign report shows (raises NotFoundError for an unknown id); with
-    ``compare_with``, also this campaign against that one (a section of its own)."""
+    ``compare_with``, also this campaign against that one, and with ``overlay_runs`` those runs
+    (of any campaigns) overlaid at ``overlay_align`` (each a section of its own)."""
     campaign = repo.get_campaign(session, campaign_id)
     comparison = (
         None if compare_with is None else campaign_comparison(session, compare_with, campaign_id)
+    )
+    overlay = (
+        None
+        if overlay_runs is None
+        else run_overlay(session, overlay_runs, overlay_align, max_points=OVERLAY_PRINT_POINTS)
     )
     every = cj.all_runs(session, campaign_id)
     runs = cj.latest_attempts(every)
@@ -652,6 +678,7 @@ def campaign_report_data(
         _payload("campaign", campaign, region, summaries_, conditions, allowable, model, integrity)
         | _mismatch_payload(mismatch)
         | ({} if comparison is None else {"comparison": comparison})
+        | ({} if overlay is None else {"overlay": _overlay_payload(overlay)})
     )
     digest = hashlib.sha256(blob).hexdigest()
     ev = evidence_of(session, campaign.id, runs)
@@ -685,6 +712,7 @@ def campaign_report_data(
         mismatch=mismatch,
         evidence=ev,
         comparison=comparison,
+        overlay=overlay,
     )
 
 

@@ -30,7 +30,7 @@ from app.analysis.iso15066 import (
     LIMIT_TABLE,
     BodyRegion,
 )
-from app.reports import compare_section, figures
+from app.reports import compare_section, figures, overlay_section
 from app.reports.data import CalibrationInfo, DeviceInfo, MismatchInfo, ReportData, RunSummary
 
 _FONT_DIR = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
@@ -67,18 +67,23 @@ CAMPAIGN_SECTIONS: tuple[str, ...] = (
 )
 #: The optional section printed (after the model card) when a mismatch analysis is stored.
 MISMATCH_SECTION = "Sim-vs-real mismatch"
+#: The optional section printed (before the data integrity) when runs are overlaid.
+OVERLAY_SECTION = "Overlaid runs"
 
 
 def sections_for(data: ReportData) -> tuple[str, ...]:
     """The numbered headings of ``data``'s report: :data:`CAMPAIGN_SECTIONS`, with
     ":data:`MISMATCH_SECTION`" inserted as section 9 when a mismatch analysis is stored, and a
-    comparison section before the data integrity when the report compares two campaigns."""
-    if data.mismatch is None and data.comparison is None:
+    comparison section before the data integrity when the report compares two campaigns, and
+    an overlay section after it when the report overlays runs."""
+    if data.mismatch is None and data.comparison is None and data.overlay is None:
         return CAMPAIGN_SECTIONS
     titles = [t.split(" ", 1)[1] for t in CAMPAIGN_SECTIONS]
     extra = [] if data.mismatch is None else [MISMATCH_SECTION]
     if data.comparison is not None:
         extra.append(f"Comparison with campaign {data.comparison['a']['campaign_id']}")
+    if data.overlay is not None:
+        extra.append(OVERLAY_SECTION)
     titles = [*titles[:8], *extra, *titles[8:]]
     return tuple(f"{i + 1} {t}" for i, t in enumerate(titles))
 
@@ -1728,6 +1733,11 @@ def _signoff(pdf: _Doc) -> None:
 # --- entry point -----------------------------------------------------------------------------
 
 
+def _numbered(pdf: _Doc, title: str) -> str:
+    """The numbered heading of the optional section whose title starts with ``title``."""
+    return next(s for s in pdf.sections if s.split(" ", 1)[1].startswith(title))
+
+
 def render_pdf(data: ReportData) -> bytes:
     """The report as PDF bytes."""
     pdf = _Doc(data)
@@ -1752,7 +1762,9 @@ def render_pdf(data: ReportData) -> bytes:
     _model(pdf)
     _mismatch(pdf)
     if data.comparison is not None:
-        compare_section.render(pdf, pdf.sections[-3])
+        compare_section.render(pdf, _numbered(pdf, "Comparison with campaign"))
+    if data.overlay is not None:
+        overlay_section.render(pdf, _numbered(pdf, OVERLAY_SECTION))
     _integrity(pdf)
     _signoff(pdf)
     return bytes(pdf.output())

@@ -11,6 +11,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis.compare import ALPHA, compare_conditions
+from app.analysis.iso15066 import DEFAULT_REGION, get_region
 from app.core.units import rad_to_deg
 from app.jobs import campaigns as cj
 from app.jobs.headline import stored as stored_headline
@@ -59,17 +60,25 @@ class OverlayError(ValueError):
         self.field = field
 
 
-def parse_run_ids(text: str | None) -> list[int]:
-    """``"3,5, 8"`` → [3, 5, 8] (1–:data:`MAX_OVERLAY_RUNS` distinct ids, order kept)."""
+def parse_run_ids(text: str | None, field: str = "query.ids") -> list[int]:
+    """``"3,5, 8"`` → [3, 5, 8] (1–:data:`MAX_OVERLAY_RUNS` distinct ids, order kept);
+    OverlayError naming ``field`` otherwise."""
     parts = [p.strip() for p in (text or "").split(",") if p.strip()]
     if not parts:
-        raise OverlayError("query.ids", "name at least one run id (ids=3,5,8)")
+        raise OverlayError(field, "name at least one run id (e.g. 3,5,8)")
     if not all(p.isdigit() and int(p) > 0 for p in parts):
-        raise OverlayError("query.ids", f"{text!r} is not a comma-separated list of run ids")
+        raise OverlayError(field, f"{text!r} is not a comma-separated list of run ids")
     ids = list(dict.fromkeys(int(p) for p in parts))
     if len(ids) > MAX_OVERLAY_RUNS:
-        raise OverlayError("query.ids", f"at most {MAX_OVERLAY_RUNS} runs, got {len(ids)}")
+        raise OverlayError(field, f"at most {MAX_OVERLAY_RUNS} runs, got {len(ids)}")
     return ids
+
+
+def check_alignment(align: str, field: str = "query.align") -> str:
+    """``align`` if it is one of :data:`ALIGNMENTS`; OverlayError naming ``field`` otherwise."""
+    if align not in ALIGNMENTS:
+        raise OverlayError(field, f"{align!r} is not one of {', '.join(ALIGNMENTS)}")
+    return align
 
 
 def run_overlay(
@@ -78,13 +87,16 @@ def run_overlay(
     """The runs' measured current (A), contact force (N) and joint-1 position (°) against time
     from the chosen alignment (s): the run start, its first contact or its stop command. A
     run that cannot be aligned (no contact, no stop, no recording) is listed in ``unaligned``
-    with the reason, not drawn at a made-up time. NotFoundError for an unknown run id."""
-    if align not in ALIGNMENTS:
-        raise OverlayError("query.align", f"{align!r} is not one of {', '.join(ALIGNMENTS)}")
+    with the reason, not drawn at a made-up time. ``force_limits``: the quasi-static force
+    limit (N) of each body region the drawn runs' campaigns test. NotFoundError for an unknown
+    run id."""
+    check_alignment(align)
     runs, unaligned = [], []
+    limits: dict[str, dict[str, Any]] = {}
     for run_id in run_ids:
         run = repo.get_run(session, run_id)
         campaign = repo.get_campaign(session, run.campaign_id)
+        region = get_region(campaign.body_region or DEFAULT_REGION)
         ref = {
             "start": 0.0,
             "contact": (run.metrics or {}).get("contact_time_s"),
@@ -119,8 +131,17 @@ def run_overlay(
                     f"{run.drift_ma_s:g} mA/s, compensation {'on' if run.compensation else 'off'}"
                 ),
                 "t_ref_s": float(ref),
+                "body_region": region.region_id,
                 "channels": channels,
             }
+        )
+        limits.setdefault(
+            region.region_id,
+            {
+                "body_region": region.region_id,
+                "label": f"{region.name} quasi-static limit {region.force_quasi_static_n:g} N",
+                "force_n": region.force_quasi_static_n,
+            },
         )
     return {
         "align": align,
@@ -132,4 +153,5 @@ def run_overlay(
             "position": label("robot.actual_q_0"),
         },
         "units": {"current": "A", "force": "N", "position": "°", "t": "s"},
+        "force_limits": list(limits.values()),
     }

@@ -11,6 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from app.analysis.validity import verdict_view
 from app.jobs.campaigns import CampaignRequest, TrainingOptions
 from app.storage.records import Calibration, Campaign, Device, Run, SeriesInfo, VelocityModel
+from app.web.timestamps import CreatedUtc, LifecycleUtc, UpdatedUtc
 
 T = TypeVar("T")
 
@@ -41,7 +42,7 @@ class DeviceIn(BaseModel):
     serial: str | None = Field(default=None, max_length=128)
 
 
-class DeviceOut(BaseModel):
+class DeviceOut(CreatedUtc):
     id: int
     kind: str
     name: str
@@ -71,7 +72,7 @@ class CalibrationIn(BaseModel):
     source: str = ""
 
 
-class CalibrationOut(BaseModel):
+class CalibrationOut(CreatedUtc):
     id: int
     device_id: int
     name: str
@@ -97,7 +98,7 @@ class CalibrationOut(BaseModel):
 # --- models ----------------------------------------------------------------------------------
 
 
-class ModelOut(BaseModel):
+class ModelOut(CreatedUtc):
     id: int
     name: str
     sha256: str
@@ -248,7 +249,7 @@ class CampaignIn(BaseModel):
         )
 
 
-class CampaignOut(BaseModel):
+class CampaignOut(CreatedUtc, UpdatedUtc):
     id: int
     name: str
     preset: str | None
@@ -302,8 +303,9 @@ class RequeueIn(BaseModel):
 # --- runs and series -------------------------------------------------------------------------
 
 
-class RunOut(BaseModel):
-    """A run. ``stop_time_s`` from run start; ``*_at`` epoch seconds; drift mA/s."""
+class RunOut(LifecycleUtc):
+    """A run. ``stop_time_s`` from run start; ``*_at`` epoch seconds (``*_at_utc`` the same as
+    ISO 8601); drift mA/s."""
 
     id: int
     campaign_id: int

@@ -231,32 +231,40 @@
 
   function fig10(el, rows, limit) {
     var traces = [];
+    /* one line per compensation mode and speed: conditions at other speeds are not joined */
+    var speeds = [];
+    rows.forEach(function (r) { if (speeds.indexOf(r.speed_deg_s) < 0) { speeds.push(r.speed_deg_s); } });
+    speeds.sort(function (a, b) { return a - b; });
+    var symbols = ["circle", "diamond", "triangle-up", "x", "star", "hexagon"];
     [false, true].forEach(function (comp) {
-      var rs = rows.filter(function (r) { return r.compensation === comp; });
-      if (!rs.length) { return; }
-      rs.sort(function (a, b) { return a.drift_ma_s - b.drift_ma_s; });
-      var color = comp ? COLORS.green : COLORS.red, name = "compensation " + (comp ? "on" : "off");
-      var x = rs.map(function (r) { return r.drift_ma_s + (comp ? 1.5 : -1.5); });
-      traces.push({
-        type: "scatter", mode: "lines+markers", name: name + " — force", x: x,
-        y: rs.map(function (r) { return r.force_mean_n; }),
-        error_y: { type: "data", array: rs.map(function (r) { return r.force_sd_n; }), visible: true, thickness: 1.2, width: 5 },
-        marker: { color: color, size: 8, symbol: comp ? "square" : "circle" }, line: { color: color },
-        hovertemplate: "drift %{customdata} mA/s<br>F = %{y:.1f} N<extra>" + name + "</extra>",
-        customdata: rs.map(function (r) { return r.drift_ma_s; })
-      });
-      traces.push({
-        type: "scatter", mode: "lines+markers", name: name + " — deformation", x: x, xaxis: "x2", yaxis: "y2",
-        y: rs.map(function (r) { return r.deformation_mean_mm; }),
-        error_y: { type: "data", array: rs.map(function (r) { return r.deformation_sd_mm; }), visible: true, thickness: 1.2, width: 5 },
-        marker: { color: color, size: 8, symbol: comp ? "square" : "circle" }, line: { color: color, dash: "dot" },
-        hovertemplate: "drift %{customdata} mA/s<br>deformation %{y:.2f} mm<extra>" + name + "</extra>",
-        customdata: rs.map(function (r) { return r.drift_ma_s; })
+      speeds.forEach(function (speed, k) {
+        var rs = rows.filter(function (r) { return r.compensation === comp && r.speed_deg_s === speed; });
+        if (!rs.length) { return; }
+        rs.sort(function (a, b) { return a.drift_ma_s - b.drift_ma_s; });
+        var color = comp ? COLORS.green : COLORS.red;
+        var name = "compensation " + (comp ? "on" : "off") + (speeds.length > 1 ? ", " + speed + " °/s" : "");
+        var symbol = speeds.length > 1 ? symbols[k % symbols.length] : (comp ? "square" : "circle");
+        var x = rs.map(function (r) { return r.drift_ma_s + (comp ? 1.5 : -1.5); });
+        traces.push({
+          type: "scatter", mode: "lines+markers", name: name + " — force", x: x,
+          y: rs.map(function (r) { return r.force_mean_n; }),
+          error_y: { type: "data", array: rs.map(function (r) { return r.force_sd_n; }), visible: true, thickness: 1.2, width: 5 },
+          marker: { color: color, size: 8, symbol: symbol }, line: { color: color },
+          hovertemplate: "drift %{customdata} mA/s<br>F = %{y:.1f} N<extra>" + name + "</extra>",
+          customdata: rs.map(function (r) { return r.drift_ma_s; })
+        });
+        traces.push({
+          type: "scatter", mode: "lines+markers", name: name + " — deformation", x: x, xaxis: "x2", yaxis: "y2",
+          y: rs.map(function (r) { return r.deformation_mean_mm; }),
+          error_y: { type: "data", array: rs.map(function (r) { return r.deformation_sd_mm; }), visible: true, thickness: 1.2, width: 5 },
+          marker: { color: color, size: 8, symbol: symbol }, line: { color: color, dash: "dot" },
+          hovertemplate: "drift %{customdata} mA/s<br>deformation %{y:.2f} mm<extra>" + name + "</extra>",
+          customdata: rs.map(function (r) { return r.drift_ma_s; })
+        });
       });
     });
     var ax = { gridcolor: "#e5e7eb", showline: true, linecolor: "#9ca3af", ticks: "outside", zeroline: false };
     var layout = baseLayout({
-      grid: { rows: 1, columns: 2, pattern: "independent" },
       hovermode: "closest",
       height: 380,
       margin: { t: 40 },
@@ -281,6 +289,19 @@
       });
       var top = Math.max.apply(null, rows.map(function (r) { return (r.force_mean_n || 0) + (r.force_sd_n || 0); }));
       layout.yaxis.range = [0, Math.max(top, limit.force_n) * 1.1];
+    }
+    if (window.innerWidth < 720) {
+      /* a phone: the two panels one above the other, each the screen's width */
+      layout.height = 640;
+      layout.xaxis.domain = [0, 1];
+      layout.xaxis2.domain = [0, 1];
+      layout.yaxis.domain = [0.58, 1];
+      layout.yaxis2.domain = [0, 0.4];
+      layout.annotations[0].y = 1.04;
+      layout.annotations[1].yref = "y2 domain";
+      layout.annotations[1].y = 1.1;
+      layout.legend = { orientation: "h", x: 0, y: -0.12, yanchor: "top" };
+      layout.margin.b = Math.max(layout.margin.b || 0, 120);
     }
     return Plotly.newPlot(el, traces, layout, CONFIG);
   }
@@ -424,12 +445,13 @@
     var palette = [COLORS.blue, COLORS.orange, COLORS.green, COLORS.red, COLORS.purple,
                    COLORS.teal, COLORS.grey, COLORS.black];
     var rows = ["current", "force", "position"];
+    var narrow = window.innerWidth < 720;  /* a phone: short names, the full ones listed below */
     var traces = [];
     cfg.runs.forEach(function (run, i) {
       rows.forEach(function (ch, j) {
         var d = run.channels[ch];
         traces.push({
-          type: "scatter", mode: "lines", x: d.t_s, y: d.values, name: run.label,
+          type: "scatter", mode: "lines", x: d.t_s, y: d.values, name: narrow ? "run " + run.run_id : run.label,
           legendgroup: "run" + run.run_id, showlegend: j === 0,
           xaxis: "x", yaxis: j === 0 ? "y" : "y" + (j + 1),
           line: { color: palette[i % palette.length], width: 1.3 },
@@ -438,13 +460,20 @@
       });
     });
     var zero = { start: "run start", contact: "first contact", stop: "stop command" }[cfg.align];
+    /* each tested region's force limit on the force panel (y2) */
+    var marks = (cfg.force_limits || []).map(function (l) {
+      return hline(l.force_n, narrow ? "limit " + l.force_n + " N" : l.label, COLORS.red, "y2");
+    });
+    var title = function (ch, unit) { return (narrow ? ch : cfg.labels[ch]) + " (" + unit + ")"; };
     var layout = baseLayout({
+      shapes: marks.map(function (m) { return m.shape; }),
+      annotations: marks.map(function (m) { return m.annotation; }),
       height: 760, hovermode: "x",
       grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
       xaxis: { title: { text: "time from " + zero + " (s)" } },
-      yaxis: { title: { text: cfg.labels.current + " (A)" } },
-      yaxis2: { title: { text: cfg.labels.force + " (N)" }, gridcolor: "#e5e7eb" },
-      yaxis3: { title: { text: cfg.labels.position + " (°)" }, gridcolor: "#e5e7eb" },
+      yaxis: { title: { text: title("current", "A") } },
+      yaxis2: { title: { text: title("force", "N") }, gridcolor: "#e5e7eb" },
+      yaxis3: { title: { text: title("position", "°") }, gridcolor: "#e5e7eb" },
       legend: { orientation: "h", x: 0, y: -0.12, yanchor: "top" }
     });
     return Plotly.newPlot(el, traces, layout, CONFIG).then(function () {

@@ -9,13 +9,13 @@ from typing import Annotated, Any
 
 from fastapi import Query
 from fastapi.responses import Response
-from pydantic import BaseModel
 from sqlalchemy import func, select
 
 from app.storage.models import AuditRow
 from app.web.deps import PageDep, SessionDep
 from app.web.routing import one_hop_router
 from app.web.schemas import PageOut
+from app.web.timestamps import AtUtc
 
 router = one_hop_router(tags=["audit"])
 
@@ -25,7 +25,7 @@ ActionQuery = Annotated[
 ]
 
 
-class AuditEntryOut(BaseModel):
+class AuditEntryOut(AtUtc):
     """One audit entry; ``sha256`` chains it to ``prev_sha256`` (app.storage.audit)."""
 
     id: int

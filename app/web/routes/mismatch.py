@@ -21,6 +21,7 @@ from app.storage import repository as repo
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router
+from app.web.timestamps import LifecycleUtc
 
 router = one_hop_router(tags=["mismatch"])
 
@@ -35,7 +36,7 @@ class MismatchIn(BaseModel):
     )
 
 
-class MismatchOut(BaseModel):
+class MismatchOut(LifecycleUtc):
     """State of an analysis; ``result`` is the ``driftguard mismatch --json`` document."""
 
     scope: str = Field(description="campaign or run")

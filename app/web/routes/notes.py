@@ -11,6 +11,7 @@ from app.web.auth import client_address
 from app.web.deps import CurrentUser, SessionDep
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router
+from app.web.timestamps import AtUtc
 
 router = one_hop_router(tags=["notes"])
 
@@ -21,8 +22,9 @@ class NoteIn(BaseModel):
     text: str = Field(min_length=1, max_length=notes_service.MAX_NOTE_CHARS)
 
 
-class NoteOut(BaseModel):
-    """A note: its audit entry ``id``, ``at_s`` (Unix s), ``author``, ``text``."""
+class NoteOut(AtUtc):
+    """A note: its audit entry ``id``, ``at_s`` (Unix s; ``at_utc`` the same as ISO 8601),
+    ``author``, ``text``."""
 
     id: int
     at_s: float
