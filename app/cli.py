@@ -269,11 +269,13 @@ def _session():
 
 def _mount_subcommands() -> None:
     from .devices.fake_ur.cli import app as fake_ur_app
+    from .devices_cli import devices_cli
     from .mismatch.cli import bench_app, mismatch_command
     from .web.accounts_cli import register as register_accounts
     from .web.cli import register as register_web
 
     app.add_typer(fake_ur_app)
+    app.add_typer(devices_cli, name="devices")
     register_web(app)
     register_accounts(app)
     app.command("mismatch")(mismatch_command)

@@ -21,6 +21,7 @@ from app.cli import app
         (["simulate"], ["--speed", "--drift", "--out"]),
         (["export"], ["RUN_ID"]),
         (["import"], ["PATH"]),
+        (["devices", "check"], ["--sensor", "--move-deg-s", "--json"]),
     ],
 )
 def test_help(args, expected):
@@ -75,3 +76,34 @@ def test_import_rejects_a_bad_bundle_and_stores_nothing(tmp_path, monkeypatch):
     assert "robot.csv line 6" in r.output and "actual_qd_0" in r.output
     r = runner.invoke(app, ["export", "1", str(tmp_path / "x")])
     assert r.exit_code != 0 and "not found" in r.output
+
+
+def test_devices_check_a_stored_fake_cell_and_refuse_the_twin(tmp_path, monkeypatch):
+    """``driftguard devices check ID``: the device check on a stored fake-ur cell passes (with a
+    slow joint-1 motion), exit 0 and one line per check; the twin (no driver) is refused with
+    exit 2 naming why; an unknown id is exit 2 too."""
+    from app.settings import get_settings
+    from app.storage import repository as repo
+    from app.storage.db import make_engine, make_session_factory, upgrade_database
+
+    monkeypatch.setenv("DRIFTGUARD_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.delenv("DRIFTGUARD_DATABASE_URL", raising=False)
+    url = get_settings().database_url
+    upgrade_database(url)
+    engine = make_engine(url)
+    with make_session_factory(engine)() as session:
+        fake = repo.create_device(session, kind="robot", name="cell", backend="fake-ur")
+        twin = repo.create_device(session, kind="robot", name="twin", backend="sim")
+    engine.dispose()
+    runner = CliRunner()
+    r = runner.invoke(app, ["devices", "check", str(fake.id), "--move-deg-s", "4", "--json"])
+    assert r.exit_code == 0, r.output
+    report = json.loads(r.output)
+    assert report["ok"] and report["n_joints"] == 6
+    assert [c["name"] for c in report["checks"]][-1] == "motion"
+    text = runner.invoke(app, ["devices", "check", str(fake.id)])
+    assert text.exit_code == 0 and "PASS  sensor_stream" in text.output, text.output
+    r = runner.invoke(app, ["devices", "check", str(twin.id)])
+    assert r.exit_code == 2 and "does not run through the executor" in r.output
+    r = runner.invoke(app, ["devices", "check", "999"])
+    assert r.exit_code == 2 and "999" in r.output

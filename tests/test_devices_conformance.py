@@ -23,13 +23,13 @@ from app.devices.base import (
     Robot,
     RobotLimits,
     RobotState,
-    SentCommand,
     limit_command,
     make_robot,
     make_sensor,
     register_backend,
 )
 from app.devices.cell import fake_cell
+from app.devices.check import check_cell
 from app.devices.config import (
     FakeURRobotConfig,
     FDC2214SerialConfig,
@@ -76,32 +76,77 @@ def _states(robot: Robot, n: int) -> list[RobotState]:
     return [robot.read_state(3 * robot.cycle_s + 0.05) for _ in range(n)]
 
 
-def test_state_stream(cell: tuple[Robot, ForceSensor]) -> None:
-    robot, _ = cell
+def test_every_backend_passes_the_device_check(cell: tuple[Robot, ForceSensor]) -> None:
+    """The public device check (``app.devices.check.check_cell``, what ``driftguard devices
+    check`` runs against a lab's cell) passes on every backend, the motion check included."""
+    robot, sensor = cell
     assert 0 < robot.cycle_s <= 0.01
-    states = _states(robot, 20)
-    for s in states:
-        for vec in (s.q_rad, s.qd_rad_s, s.current_a):
-            assert vec.shape == (6,) and np.all(np.isfinite(vec))
-        assert robot.check_state(s) is None
-    ts = np.array([s.timestamp_s for s in states])
-    assert np.all(np.diff(ts) > 0)
-    assert np.allclose(np.diff(ts), robot.cycle_s, atol=0.5 * robot.cycle_s)
+    report = check_cell(robot, sensor, move_rad_s=SPEED)
+    assert [c.name for c in report.checks] == [
+        "state_stream",
+        "state_normal",
+        "driver_clamps",
+        "sensor_stream",
+        "motion",
+    ]
+    assert report.ok, report.as_json()
+    assert report.n_joints == 6 and report.facts["measured_sensor_rate_hz"] > 0
+    # the motion check left the arm at rest
+    assert all(s.qd_rad_s[0] == 0.0 for s in _states(robot, 3))
 
 
-def test_command_moves_and_stop_halts(cell: tuple[Robot, ForceSensor]) -> None:
-    robot, _ = cell
-    q_start = _states(robot, 1)[0].q_rad[0]
-    cmd = np.array([SPEED, 0, 0, 0, 0, 0])
-    for _ in range(40):
-        sent = robot.command_speed(cmd, 2.0, 3 * robot.cycle_s)
-        assert isinstance(sent, SentCommand) and not sent.clamped
-        state = robot.read_state(3 * robot.cycle_s + 0.05)
-    assert state.q_rad[0] > q_start
-    assert state.qd_rad_s[0] == pytest.approx(SPEED, rel=0.2)
-    robot.stop(4.0)
-    halted = [abs(s.qd_rad_s[0]) for s in _states(robot, 10)]
-    assert halted[-1] == 0.0, "stopj at 4 rad/s² halts 0.07 rad/s within 10 cycles"
+def test_the_device_check_fails_a_cell_that_misbehaves(cell: tuple[Robot, ForceSensor]) -> None:
+    """The same check names what is wrong: a stream whose clock runs backwards, a state that
+    reports a fault, a driver that would send NaN, a sensor that stalls; and with one failure
+    it does not move the arm."""
+    robot, sensor = cell
+
+    class Wrapped:
+        """The robot as it is (subclasses change one thing)."""
+
+        def __init__(self, inner: Robot) -> None:
+            self.inner, self.flip = inner, False
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    class Backwards(Wrapped):
+        """Timestamps that step back every other state."""
+
+        def read_state(self, timeout_s: float) -> RobotState:
+            s = self.inner.read_state(timeout_s)
+            self.flip = not self.flip
+            t = s.timestamp_s - (3 * self.inner.cycle_s if self.flip else 0.0)
+            return dataclasses.replace(s, timestamp_s=t)
+
+    report = check_cell(Backwards(robot), sensor, move_rad_s=SPEED)  # type: ignore[arg-type]
+    assert not report.check("state_stream").passed
+    assert "does not increase" in report.check("state_stream").detail
+    assert report.check("motion").detail == "not tried: an earlier check failed"
+
+    class Faulted(Wrapped):
+        def read_state(self, timeout_s: float) -> RobotState:
+            return dataclasses.replace(self.inner.read_state(timeout_s), fault="protective stop")
+
+    faulted = check_cell(Faulted(robot), sensor)  # type: ignore[arg-type]
+    assert faulted.check("state_stream").passed and not faulted.check("state_normal").passed
+    assert "protective stop" in faulted.check("state_normal").detail
+
+    class SendsNaN(Wrapped):
+        def command_speed(self, qd, a, t):
+            return None  # a driver that does not refuse (and does not raise)
+
+    assert not check_cell(SendsNaN(robot), sensor).check("driver_clamps").passed
+
+    class Silent:
+        rate_hz, stalled = sensor.rate_hz, True
+
+        def read_samples(self, timeout_s):
+            return np.zeros(0), np.zeros(0, np.int64)
+
+    silent = check_cell(robot, Silent())  # type: ignore[arg-type]
+    assert not silent.check("sensor_stream").passed
+    assert "samples in" in silent.check("sensor_stream").detail
 
 
 def test_commands_clamped_in_driver(cell: tuple[Robot, ForceSensor]) -> None:
@@ -116,24 +161,6 @@ def test_commands_clamped_in_driver(cell: tuple[Robot, ForceSensor]) -> None:
     for bad in (np.nan, np.inf):
         with pytest.raises(BadCommandError):
             robot.command_speed(np.array([bad, 0, 0, 0, 0, 0]), 1.0, robot.cycle_s)
-
-
-def test_sensor_stream(cell: tuple[Robot, ForceSensor]) -> None:
-    robot, sensor = cell
-    t_all, raw_all = [], []
-    for _ in range(30):
-        robot.read_state(3 * robot.cycle_s + 0.05)
-        t, raw = sensor.read_samples(0.0)
-        assert t.dtype == np.float64 and raw.dtype == np.int64 and t.shape == raw.shape
-        t_all.append(t)
-        raw_all.append(raw)
-    t = np.concatenate(t_all)
-    raw = np.concatenate(raw_all)
-    assert t.size >= 30 * robot.cycle_s * sensor.rate_hz * 0.5
-    assert np.all(np.diff(t) > 0)
-    assert np.all((raw > 0) & (raw < 2**28))
-    assert not sensor.stalled
-    assert isinstance(sensor.stats(), dict)
 
 
 def test_registry() -> None:

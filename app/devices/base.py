@@ -59,8 +59,11 @@ class RobotState:
     """One robot state sample, SI units.
 
     ``timestamp_s``: robot clock (s since controller start, or simulated time); ``q_rad``,
-    ``qd_rad_s``, ``current_a``: 6 joints (base first); ``robot_mode``/``safety_mode``: UR codes
-    (7 = running, 1 = normal).
+    ``qd_rad_s``, ``current_a``: one value per joint (base first; :attr:`Robot.n_joints`);
+    ``fault``: the driver-neutral fault state — ``None`` while the arm runs normally, else what
+    its controller reports (``"protective stop"``, ``"emergency stop"``, …); any fault stops a
+    run. ``robot_mode``/``safety_mode``: UR codes (7 = running, 1 = normal), kept because the
+    UR drivers and the recording carry them; another arm's driver sets ``fault`` and leaves them.
     """
 
     timestamp_s: float
@@ -69,6 +72,7 @@ class RobotState:
     current_a: np.ndarray
     robot_mode: int = ROBOT_MODE_RUNNING
     safety_mode: int = SAFETY_MODE_NORMAL
+    fault: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,11 +101,12 @@ class SentCommand:
 class RobotLimits:
     """Limits a robot driver enforces (SI).
 
-    ``max_speed_rad_s``: per-joint |q̇| bound (scalar or 6 values); ``max_accel_rad_s2``: bound
-    on speedj's ``a``; ``max_speedj_t_cycles``: speedj's ``t`` is clamped to this many cycles
-    (the dead-man: the robot halts by itself if the host dies); ``q_window_rad``: optional
-    ``(low, high)`` per joint (6 pairs, rad) the arm must stay inside; ``robot_modes`` /
-    ``safety_modes``: the modes that count as normal.
+    ``max_speed_rad_s``: per-joint |q̇| bound (scalar or ``n_joints`` values);
+    ``max_accel_rad_s2``: bound on speedj's ``a``; ``max_speedj_t_cycles``: speedj's ``t`` is
+    clamped to this many cycles (the dead-man: the robot halts by itself if the host dies);
+    ``q_window_rad``: optional ``(low, high)`` per joint (``n_joints`` pairs, rad) the arm must
+    stay inside; ``robot_modes`` / ``safety_modes``: the UR modes that count as normal;
+    ``n_joints``: the arm's joints (6 for a UR; the backend's spec says).
     """
 
     max_speed_rad_s: float | tuple[float, ...] = float(np.deg2rad(20.0))
@@ -110,9 +115,18 @@ class RobotLimits:
     q_window_rad: tuple[tuple[float, float], ...] | None = None
     robot_modes: tuple[int, ...] = (ROBOT_MODE_RUNNING,)
     safety_modes: tuple[int, ...] = (SAFETY_MODE_NORMAL,)
+    n_joints: int = N_JOINTS
 
     def __post_init__(self) -> None:
-        speeds = np.broadcast_to(np.asarray(self.max_speed_rad_s, float), (N_JOINTS,))
+        if not isinstance(self.n_joints, int) or self.n_joints < 1:
+            raise ValueError(f"n_joints must be a positive integer, got {self.n_joints!r}")
+        try:
+            speeds = np.broadcast_to(np.asarray(self.max_speed_rad_s, float), (self.n_joints,))
+        except ValueError:
+            raise ValueError(
+                f"max_speed_rad_s must be one value or {self.n_joints}, "
+                f"got {self.max_speed_rad_s!r}"
+            ) from None
         if not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
             raise ValueError(f"max_speed_rad_s must be finite and positive, got {speeds}")
         if not (math.isfinite(self.max_accel_rad_s2) and self.max_accel_rad_s2 > 0):
@@ -121,13 +135,15 @@ class RobotLimits:
             raise ValueError("max_speedj_t_cycles must be in (0, 3]")
         if self.q_window_rad is not None:
             window = np.asarray(self.q_window_rad, float)
-            if window.shape != (N_JOINTS, 2) or np.any(window[:, 0] > window[:, 1]):
-                raise ValueError("q_window_rad must be 6 (low, high) pairs with low ≤ high")
+            if window.shape != (self.n_joints, 2) or np.any(window[:, 0] > window[:, 1]):
+                raise ValueError(
+                    f"q_window_rad must be {self.n_joints} (low, high) pairs with low ≤ high"
+                )
 
     @property
     def max_speed_vector_rad_s(self) -> np.ndarray:
-        """``max_speed_rad_s`` as a (6,) array."""
-        return np.broadcast_to(np.asarray(self.max_speed_rad_s, float), (N_JOINTS,)).copy()
+        """``max_speed_rad_s`` as an (``n_joints``,) array."""
+        return np.broadcast_to(np.asarray(self.max_speed_rad_s, float), (self.n_joints,)).copy()
 
 
 def q_window_around(
@@ -147,11 +163,14 @@ def limit_command(
     """Clamp a speed command to ``limits``; the driver sends what this returns.
 
     Raises:
-        BadCommandError: a speed, ``accel`` or ``t`` is NaN/inf, or ``qd`` is not 6 values.
+        BadCommandError: a speed, ``accel`` or ``t`` is NaN/inf, or ``qd`` is not one value per
+            joint (``limits.n_joints``).
     """
     requested = np.asarray(qd_rad_s, dtype=float).reshape(-1)
-    if requested.shape != (N_JOINTS,):
-        raise BadCommandError(f"speed command must have 6 values, got {requested.shape}")
+    if requested.shape != (limits.n_joints,):
+        raise BadCommandError(
+            f"speed command must have {limits.n_joints} values, got {requested.shape}"
+        )
     if not np.all(np.isfinite(requested)):
         raise BadCommandError(f"speed command is not finite: {requested.tolist()}")
     accel, t = float(accel_rad_s2), float(t_s)
@@ -179,13 +198,19 @@ def limit_command(
 
 
 class Robot(ABC):
-    """A 6-joint arm streaming state every ``cycle_s`` and taking joint-speed commands.
+    """An arm (:attr:`n_joints` joints) streaming state every ``cycle_s`` and taking
+    joint-speed commands.
 
     Use as a context manager (``with make_robot(cfg) as robot:``): :meth:`connect` on entry,
     :meth:`close` on exit, always (never rely on ``__del__``).
     """
 
     limits: RobotLimits
+
+    @property
+    def n_joints(self) -> int:
+        """Joints per state and per command (its limits say; 6 for a UR)."""
+        return self.limits.n_joints
 
     @property
     @abstractmethod
@@ -223,14 +248,19 @@ class Robot(ABC):
         """Decelerate every joint to rest at ``decel_rad_s2`` (``stopj``)."""
 
     def check_state(self, state: RobotState) -> str | None:
-        """Fail-safe check of one state: ``"protective_stop"`` (robot or safety mode not normal),
-        ``"q_window"`` (a joint outside :attr:`RobotLimits.q_window_rad`) or None."""
+        """Fail-safe check of one state: ``"protective_stop"`` (a fault reported, or a robot or
+        safety mode not normal), ``"q_window"`` (a joint outside
+        :attr:`RobotLimits.q_window_rad`, or not one position per joint) or None."""
         lim = self.limits
+        if state.fault is not None:
+            return "protective_stop"
         if state.robot_mode not in lim.robot_modes or state.safety_mode not in lim.safety_modes:
             return "protective_stop"
         if lim.q_window_rad is not None:
             window = np.asarray(lim.q_window_rad, float)
             q = np.asarray(state.q_rad, float)
+            if q.shape != (window.shape[0],):
+                return "q_window"
             if np.any(q < window[:, 0]) or np.any(q > window[:, 1]) or not np.all(np.isfinite(q)):
                 return "q_window"
         return None

@@ -52,7 +52,6 @@ from app.core.recording import RunRecording
 from app.core.units import deg_to_rad, ma_per_s_to_a_per_s, rad_to_deg
 
 from .base import (
-    N_JOINTS,
     BadCommandError,
     DeviceError,
     ForceSensor,
@@ -383,7 +382,7 @@ class RunExecutor:
             log_.sensor_t.append(t_first)
             log_.sensor_raw.append(raw_first)
         t0 = state.timestamp_s
-        qd_cmd = np.zeros(N_JOINTS)
+        qd_cmd = np.zeros(robot.n_joints)
         stop_reason: str | None = None
         stop_time: float | None = None
         message = ""
@@ -560,9 +559,9 @@ class RunExecutor:
             deadline_misses=misses,
             timestamp_s=ts,
             host_time_s=host,
-            q_rad=log_.array("q").reshape(-1, N_JOINTS),
-            qd_rad_s=log_.array("qd").reshape(-1, N_JOINTS),
-            current_a=log_.array("current").reshape(-1, N_JOINTS),
+            q_rad=log_.array("q").reshape(-1, self.robot.n_joints),
+            qd_rad_s=log_.array("qd").reshape(-1, self.robot.n_joints),
+            current_a=log_.array("current").reshape(-1, self.robot.n_joints),
             robot_mode=log_.array("robot_mode", np.int64),
             safety_mode=log_.array("safety_mode", np.int64),
             v_sent_rad_s=log_.array("v_sent"),

@@ -1,11 +1,11 @@
 """Typed device configs from a stored device (backend name + JSON config, as the web service keeps
 them), with errors that name the field.
 
-Robot backends: ``"ur"`` (:class:`~app.devices.config.URRobotConfig`: a UR10 / URSim over the
-network) and ``"fake-ur"`` (:class:`~app.devices.config.FakeURRobotConfig`: the fake controller
-with the twin behind it, its FDC2214 fake bridge included). Sensor backend: ``"fdc2214"``
-(:class:`~app.devices.config.FDC2214SerialConfig`). ``"sim"`` devices need no config here (the
-twin runs batched, not through the executor).
+What a backend name means comes from :mod:`app.devices.registry` (the built-in ones:
+:mod:`app.devices.builtin_backends`): robots driven through the run executor (``"ur"``: a UR10 /
+URSim over the network; ``"fake-ur"``: the fake controller with the twin behind it, its FDC2214
+fake bridge included), hardware sensors (``"fdc2214"``). ``"sim"`` devices need no config here
+(the twin runs batched, not through the executor).
 
 Besides its driver's fields a robot's config may hold an ``"executor"`` object with
 :class:`~app.devices.executor.ExecutorSettings` fields that belong to the cell, not to a run
@@ -17,30 +17,20 @@ robot, the issue's fail-safe; a fake-ur cell may wait longer on a loaded test ma
 
 from __future__ import annotations
 
-import dataclasses
 import ipaddress
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 from urllib.parse import urlsplit
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
+from . import registry
 from .base import RobotLimits
-from .config import (
-    UR10_RATED_JOINT_SPEED_DEG_S,
-    UR_JOINT_RANGE_RAD,
-    FakeURRobotConfig,
-    FDC2214SerialConfig,
-    URRobotConfig,
-)
-
-ROBOT_BACKENDS: dict[str, type] = {"ur": URRobotConfig, "fake-ur": FakeURRobotConfig}
-"""Robot backends run through the run executor, by stored backend name."""
-SENSOR_BACKENDS: dict[str, type] = {"fdc2214": FDC2214SerialConfig}
-"""Sensor backends, by stored backend name."""
-
+from .config import UR10_RATED_JOINT_SPEED_DEG_S, UR_JOINT_RANGE_RAD
+from .registry import BackendSpec
+from .validation import DeviceConfigError, check_keys, fields_of, validate
 
 REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES = 3.0
 """A ``ur`` robot's state timeout may not exceed this many cycles (the issue's fail-safe)."""
@@ -60,26 +50,6 @@ class CellExecutorOptions(BaseModel):
     settle_cycles: int = Field(default=10, ge=0)
 
 
-class _FakeURIn(BaseModel):
-    """The stored fields of a fake-ur robot (the twin's parameters are the defaults)."""
-
-    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
-
-    model: Literal["cb3", "e-series"] = "cb3"
-    plant: Literal["twin", "kinematic"] = "twin"
-    q0_rad: tuple[float, float, float, float, float, float] | None = None
-    seed: int = 0
-    limits: RobotLimits = Field(default_factory=RobotLimits)
-    faults: dict[str, Any] = Field(default_factory=dict)
-    realtime: bool = False
-    fake_bridge: Literal[True] = True
-
-
-class DeviceConfigError(ValueError):
-    """A stored device config that does not describe a usable device; the message names the
-    field (``config.limits.max_speed_rad_s: ...``)."""
-
-
 @dataclass(frozen=True)
 class RobotDevice:
     """A robot device's driver config and its cell's executor options."""
@@ -89,35 +59,24 @@ class RobotDevice:
     executor: dict[str, Any] = field(default_factory=dict)
 
 
-def _loc(loc: tuple[Any, ...]) -> str:
-    return ".".join(["config", *(str(p) for p in loc)])
+def driven_robot_backends() -> list[str]:
+    """Stored robot backend names whose runs go through the run executor (a typed config)."""
+    return registry.names("robot", lambda s: s.driven)
 
 
-def _check_keys(config: Mapping[str, Any], allowed: set[str] | frozenset[str], where: str) -> None:
-    unknown = sorted(set(config) - set(allowed))
-    if unknown:
+def hardware_sensor_backends() -> list[str]:
+    """Stored sensor backend names with a typed config (a driver reads them)."""
+    return registry.names("sensor", lambda s: s.config_cls is not None)
+
+
+def _driven_robot(backend: str) -> BackendSpec:
+    spec = registry.spec("robot", backend)
+    if spec is None or not spec.driven:
         raise DeviceConfigError(
-            f"{where}: unknown key(s) {', '.join(map(repr, unknown))} "
-            f"(allowed: {', '.join(sorted(allowed))})"
+            f"robot backend {backend!r} does not run through the executor "
+            f"(known: {', '.join(driven_robot_backends())})"
         )
-
-
-def _validate(
-    cls: type, config: Mapping[str, Any], backend: str, under: tuple[str, ...] = ()
-) -> Any:
-    """``config`` as a ``cls``; errors name the field, below ``config.<under>``."""
-    try:
-        return TypeAdapter(cls).validate_python(dict(config))
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-        raise DeviceConfigError(
-            f"{backend} device {_loc((*under, *first['loc']))}: {first['msg']}{more}"
-        ) from exc
-
-
-def _fields(cls: type) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls)}
+    return spec
 
 
 def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
@@ -126,69 +85,98 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
     Raises:
         DeviceConfigError: unknown backend, unknown keys, wrong types or values (named).
     """
-    if backend not in ROBOT_BACKENDS:
-        raise DeviceConfigError(
-            f"robot backend {backend!r} does not run through the executor "
-            f"(known: {', '.join(sorted(ROBOT_BACKENDS))})"
-        )
+    spec = _driven_robot(backend)
     cfg = dict(config or {})
     executor = cfg.pop("executor", None) or {}
     if not isinstance(executor, Mapping):
         raise DeviceConfigError(f"{backend} device config.executor: must be an object")
-    options = _validate(CellExecutorOptions, executor, backend, under=("executor",))
-    if backend == "ur" and options.state_timeout_cycles > REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:
+    options = validate(CellExecutorOptions, executor, backend, under=("executor",))
+    if spec.hardware and options.state_timeout_cycles > REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:
         raise DeviceConfigError(
             f"{backend} device config.executor.state_timeout_cycles: at most "
             f"{REAL_ROBOT_MAX_STATE_TIMEOUT_CYCLES:g} on a real robot (no state for 3 cycles must "
             f"stop it); longer timeouts are for fake-ur cells on loaded test machines only"
         )
     if isinstance(cfg.get("limits"), Mapping):
-        _check_keys(cfg["limits"], _fields(RobotLimits), f"{backend} device config.limits")
-    cls = ROBOT_BACKENDS[backend]
-    if cls is FakeURRobotConfig:
-        fields = _validate(_FakeURIn, cfg, backend)
-        if fields.faults:
-            from .fake_ur.server import FaultConfig
-
-            _check_keys(fields.faults, _fields(FaultConfig), f"{backend} device config.faults")
-        typed: Any = FakeURRobotConfig(**dict(fields))
+        check_keys(cfg["limits"], fields_of(RobotLimits), f"{backend} device config.limits")
+        stated = cfg["limits"].get("n_joints", spec.n_joints)
+        if stated != spec.n_joints:
+            raise DeviceConfigError(
+                f"{backend} device config.limits.n_joints: a "
+                f"{spec.arm or spec.model or backend} has {spec.n_joints} joints, not {stated!r}"
+            )
+        cfg["limits"] = {**cfg["limits"], "n_joints": spec.n_joints}
+    if spec.parse is not None:
+        typed: Any = spec.parse(cfg)
     else:
-        _check_keys(cfg, _fields(cls), f"{backend} device config")
-        typed = _validate(cls, cfg, backend)
-    check_rated_limits(backend, typed.limits, real=backend == "ur")
+        assert spec.config_cls is not None  # driven
+        check_keys(cfg, fields_of(spec.config_cls), f"{backend} device config")
+        typed = validate(spec.config_cls, cfg, backend)
+    if spec.rated_speed_deg_s is not None:
+        check_rated_limits(
+            backend,
+            typed.limits,
+            real=spec.hardware,
+            rated_speed_deg_s=spec.rated_speed_deg_s,
+            joint_range_rad=spec.joint_range_rad or UR_JOINT_RANGE_RAD,
+            model=spec.arm or spec.model or backend,
+        )
+    elif spec.hardware and typed.limits.q_window_rad is None:
+        raise DeviceConfigError(
+            f"{backend} device config.limits.q_window_rad: required on a real robot — "
+            f"{spec.n_joints} (low, high) pairs in rad; the executor stops the arm when it "
+            "leaves them"
+        )
+    if typed.limits.n_joints != spec.n_joints:
+        raise DeviceConfigError(
+            f"{backend} device config.limits: {typed.limits.n_joints} joints, but a "
+            f"{spec.arm or spec.model or backend} has {spec.n_joints}"
+        )
     return RobotDevice(backend, typed, options.model_dump(exclude_unset=True))
 
 
-def check_rated_limits(backend: str, limits: RobotLimits, *, real: bool) -> None:
-    """Refuse limits beyond the UR10's rating: a joint speed above its rated speed
-    (:data:`~app.devices.config.UR10_RATED_JOINT_SPEED_DEG_S`), a joint window outside the
-    joints' ±360° or, on a real robot (``real``), no joint window at all (the executor stops the
-    arm when it leaves the window; without one nothing bounds where a run may drive it).
+def check_rated_limits(
+    backend: str,
+    limits: RobotLimits,
+    *,
+    real: bool,
+    rated_speed_deg_s: Sequence[float] = UR10_RATED_JOINT_SPEED_DEG_S,
+    joint_range_rad: float = UR_JOINT_RANGE_RAD,
+    model: str = "UR10",
+) -> None:
+    """Refuse limits beyond the arm's rating (the UR10's by default): a joint speed above its
+    rated speed (``rated_speed_deg_s``, °/s), a joint window outside the joints' range
+    (±``joint_range_rad``) or, on a real robot (``real``), no joint window at all (the executor
+    stops the arm when it leaves the window; without one nothing bounds where a run may drive
+    it).
 
     Raises:
         DeviceConfigError: naming the field and joint, e.g.
             ``config.limits.max_speed_rad_s[1]``.
     """
     speeds = limits.max_speed_vector_rad_s
-    rated = np.deg2rad(np.asarray(UR10_RATED_JOINT_SPEED_DEG_S))
+    rated_deg = np.asarray(rated_speed_deg_s, float)
+    rated = np.deg2rad(rated_deg)
     for j in np.flatnonzero(speeds > rated * (1.0 + 1e-9)):
         raise DeviceConfigError(
             f"{backend} device config.limits.max_speed_rad_s[{j}]: joint {j + 1} at "
-            f"{speeds[j]:g} rad/s ({np.rad2deg(speeds[j]):.1f} °/s) exceeds the UR10's rated "
-            f"{rated[j]:.4f} rad/s ({UR10_RATED_JOINT_SPEED_DEG_S[j]:g} °/s)"
+            f"{speeds[j]:g} rad/s ({np.rad2deg(speeds[j]):.1f} °/s) exceeds the {model}'s rated "
+            f"{rated[j]:.4f} rad/s ({rated_deg[j]:g} °/s)"
         )
     if limits.q_window_rad is None:
         if real:
             raise DeviceConfigError(
-                f"{backend} device config.limits.q_window_rad: required on a real robot — 6 "
-                f"(low, high) pairs in rad; the executor stops the arm when it leaves them"
+                f"{backend} device config.limits.q_window_rad: required on a real robot — "
+                f"{len(rated_deg)} (low, high) pairs in rad; the executor stops the arm when it "
+                "leaves them"
             )
         return
     window = np.asarray(limits.q_window_rad, float)
-    for j in np.flatnonzero(np.any(np.abs(window) > UR_JOINT_RANGE_RAD, axis=1)):
+    for j in np.flatnonzero(np.any(np.abs(window) > joint_range_rad, axis=1)):
         raise DeviceConfigError(
             f"{backend} device config.limits.q_window_rad[{j}]: {window[j].tolist()} rad lies "
-            f"outside joint {j + 1}'s range ±{UR_JOINT_RANGE_RAD:.4f} rad (±360°)"
+            f"outside joint {j + 1}'s range ±{joint_range_rad:.4f} rad "
+            f"(±{np.rad2deg(joint_range_rad):.0f}°)"
         )
 
 
@@ -198,41 +186,46 @@ def sensor_config(backend: str, config: Mapping[str, Any] | None) -> Any:
     Raises:
         DeviceConfigError: unknown backend, unknown keys, wrong types or values (named).
     """
-    if backend not in SENSOR_BACKENDS:
+    spec = registry.spec("sensor", backend)
+    if spec is None or spec.config_cls is None:
         raise DeviceConfigError(
             f"sensor backend {backend!r} is not a hardware sensor "
-            f"(known: {', '.join(sorted(SENSOR_BACKENDS))})"
+            f"(known: {', '.join(hardware_sensor_backends())})"
         )
-    cls = SENSOR_BACKENDS[backend]
     cfg = dict(config or {})
-    _check_keys(cfg, _fields(cls), f"{backend} device config")
-    return _validate(cls, cfg, backend)
+    if spec.parse is not None:
+        return spec.parse(cfg)
+    check_keys(cfg, fields_of(spec.config_cls), f"{backend} device config")
+    return validate(spec.config_cls, cfg, backend)
 
 
-FAKE_UR_SENSOR_BACKENDS = frozenset({"fake-bridge", "sim"})
-"""Sensor devices that may stand for a fake-ur robot's own fake bridge (the twin's sensor)."""
-
-
-def check_cell(robot_backend: str, sensor_backend: str | None) -> None:
+def check_pairing(robot_backend: str, sensor_backend: str | None) -> None:
     """Check that a robot backend and a sensor device's backend form a cell the executor
-    can run (the robot's config is :func:`robot_device`'s business).
+    can run (the robot's config is :func:`robot_device`'s business): the robot's spec says which
+    sensors it pairs with (:meth:`~app.devices.registry.BackendSpec.accepts_sensor`).
 
     Raises:
         DeviceConfigError: the sensor does not fit the robot.
     """
-    if robot_backend == "fake-ur":
-        if sensor_backend is not None and sensor_backend not in FAKE_UR_SENSOR_BACKENDS:
-            raise DeviceConfigError(
-                f"a fake-ur robot reads its own fake FDC2214 bridge; the sensor device must be "
-                f"none or one of {', '.join(sorted(FAKE_UR_SENSOR_BACKENDS))}, "
-                f"not {sensor_backend!r}"
-            )
-    elif sensor_backend not in SENSOR_BACKENDS:
+    robot = _driven_robot(robot_backend)
+    sensor = None if sensor_backend is None else registry.spec("sensor", sensor_backend)
+    if robot.accepts_sensor(sensor, sensor_backend):
+        return
+    got = "none" if sensor_backend is None else repr(sensor_backend)
+    if robot.pairs_with is not None:
+        extra = "none or one of " if robot.own_sensor else "one of "
         raise DeviceConfigError(
-            f"a {robot_backend!r} robot needs a hardware sensor device "
-            f"({', '.join(sorted(SENSOR_BACKENDS))}), got "
-            f"{'none' if sensor_backend is None else repr(sensor_backend)}"
+            f"a {robot_backend} robot reads its own {robot.own_sensor}; the sensor device "
+            f"must be {extra}{', '.join(sorted(robot.pairs_with))}, not {got}"
+            if robot.own_sensor
+            else f"a {robot_backend!r} robot pairs with {extra}"
+            f"{', '.join(sorted(robot.pairs_with))}, got {got}"
         )
+    hardware = registry.names("sensor", lambda s: s.hardware)
+    raise DeviceConfigError(
+        f"a {robot_backend!r} robot needs a hardware sensor device ({', '.join(hardware)}), "
+        f"got {got}"
+    )
 
 
 def validate_device(
@@ -255,13 +248,16 @@ def validate_device(
         DeviceConfigError: see :func:`robot_device` / :func:`sensor_config`; a host outside
             ``allowed_hosts`` or a port of another kind, naming the field.
     """
-    if kind == "robot" and backend in ROBOT_BACKENDS:
+    if kind == "robot" and backend in driven_robot_backends():
         typed = robot_device(backend, config).config
         host = getattr(typed, "host", None)
         if host is not None and allowed_hosts is not None:
             check_allowed_host(host, allowed_hosts, f"{backend} device config.host")
-    elif kind == "sensor" and backend in SENSOR_BACKENDS:
-        port = str(sensor_config(backend, config).port)
+    elif kind == "sensor" and backend in hardware_sensor_backends():
+        port = getattr(sensor_config(backend, config), "port", None)
+        if port is None:
+            return
+        port = str(port)
         if port.startswith("/dev/"):
             return
         url = urlsplit(port)

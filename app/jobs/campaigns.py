@@ -54,7 +54,13 @@ from app.compensator import GAIN_GRID_KI, GAIN_GRID_KP, NET_KWARGS
 from app.core.conditions import RunConditions
 from app.core.control import StopRule
 from app.core.params import twin_device_calibration
-from app.devices.stored_config import ROBOT_BACKENDS, DeviceConfigError, check_cell, robot_device
+from app.devices.registry import physical_runs
+from app.devices.stored_config import (
+    DeviceConfigError,
+    check_pairing,
+    driven_robot_backends,
+    robot_device,
+)
 from app.jobs.recordings import calibration_to_conditions
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError, NotFoundError
@@ -345,15 +351,15 @@ def create_campaign(session: Session, req: CampaignRequest) -> Campaign:
             raise PlanError("model_id", f"velocity model {req.model_id} does not exist") from None
     if req.preset == PRESET_CUSTOM and any(req.compensation) and req.model_id is None:
         raise PlanError("model_id", "compensated runs need a velocity model")
-    physical = robot is not None and robot.backend != "sim"
-    if robot is not None and robot.backend in ROBOT_BACKENDS:
+    physical = robot is not None and physical_runs(robot.backend)
+    if robot is not None and robot.backend in driven_robot_backends():
         sensor = _device(session, req.sensor_device_id, "sensor", "sensor_device_id")
         try:
             robot_device(robot.backend, robot.config)
         except DeviceConfigError as exc:
             raise PlanError("robot_device_id", str(exc)) from None
         try:
-            check_cell(robot.backend, None if sensor is None else sensor.backend)
+            check_pairing(robot.backend, None if sensor is None else sensor.backend)
         except DeviceConfigError as exc:
             raise PlanError("sensor_device_id", str(exc)) from None
     calibration = _sensor_calibration(session, req.sensor_device_id, req.calibration_id)

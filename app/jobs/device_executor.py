@@ -31,7 +31,7 @@ from app.devices.base import ForceSensor, Robot, make_robot, make_sensor
 from app.devices.cell import fake_cell
 from app.devices.config import FakeURRobotConfig
 from app.devices.executor import ExecutorResult, ExecutorSettings, RunExecutor
-from app.devices.stored_config import RobotDevice, check_cell, robot_device, sensor_config
+from app.devices.stored_config import RobotDevice, check_pairing, robot_device, sensor_config
 from app.jobs.executors import BatchRequest, ExecutedRun, run_spec
 from app.storage.records import Device, Run
 
@@ -69,14 +69,15 @@ def open_device_cell(
 
     A ``fake-ur`` robot brings its own fake FDC2214 bridge (a sensor device, if the campaign
     names one, must stand for it: ``fake-bridge`` or the twin's ``sim``); a ``ur`` robot needs
-    an ``fdc2214`` sensor device (:func:`~app.devices.stored_config.check_cell`).
+    an ``fdc2214`` sensor device (:func:`~app.devices.stored_config.check_pairing`); any other
+    driven robot opens with its sensor device, both through the driver registry.
     """
-    check_cell(robot.backend, None if sensor is None else sensor.backend)
+    check_pairing(robot.backend, None if sensor is None else sensor.backend)
     if isinstance(robot.config, FakeURRobotConfig):
         with fake_cell(robot.config) as cell:
             yield cell
         return
-    assert sensor is not None  # check_cell: a 'ur' robot has a hardware sensor
+    assert sensor is not None  # check_pairing: a 'ur' robot has a hardware sensor
     scfg = sensor_config(sensor.backend, sensor.config)
     with make_robot(robot.config) as r, make_sensor(scfg) as s:
         yield r, s

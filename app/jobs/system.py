@@ -26,15 +26,18 @@ from typing import Any
 from huey import Huey
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.devices import registry
 from app.jobs.device_executor import DeviceExecutor
 from app.jobs.executors import Executor, ExecutorRegistry, SimulatedExecutor
 
 
 def default_executors() -> dict[str, Executor]:
-    """A fresh registry: the simulated backend (``"sim"``) and the real-time cell executor for
-    ``"ur"`` and ``"fake-ur"`` robots (:class:`app.jobs.device_executor.DeviceExecutor`)."""
-    cell = DeviceExecutor()
-    return {"sim": SimulatedExecutor(), "ur": cell, "fake-ur": cell}
+    """A fresh registry, one entry per robot backend of :mod:`app.devices.registry` that runs:
+    ``"twin"`` robots (``"sim"``) → the batched twin, ``"cell"`` robots (``"ur"``, ``"fake-ur"``,
+    any arm registered later) → the real-time cell executor
+    (:class:`app.jobs.device_executor.DeviceExecutor`, one shared instance)."""
+    by_kind: dict[str, Executor] = {"twin": SimulatedExecutor(), "cell": DeviceExecutor()}
+    return {s.name: by_kind[s.executor] for s in registry.specs("robot") if s.executor}
 
 
 @dataclass

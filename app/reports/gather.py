@@ -37,6 +37,7 @@ from app.analysis.verdict import DEFAULT_TRANSIENT_WINDOW_S
 from app.core.calibration import DeviceCalibration, LinearFit
 from app.core.conditions import RunConditions
 from app.core.params import twin_device_calibration
+from app.devices import registry
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
 from app.jobs.recordings import load_recording
@@ -130,14 +131,15 @@ def robot_info(device: Device | None, runs: Sequence[Run]) -> DeviceInfo:
             device_id=None,
             name="UR10 digital twin (no robot device configured)" if sim else "not recorded",
             backend=", ".join(_backends(runs)) or "not recorded",
-            model="UR10 CB3 — simulated (DriftGuard collision twin)" if sim else None,
+            model=registry.spec("robot", "sim").model if sim else None,
             serial=None,
             controller_version=", ".join(map(str, versions)) or None,
         )
     cfg = dict(device.config)
     model = cfg.get("model") or cfg.get("robot_model")
-    if model is None and device.backend == "sim":
-        model = "UR10 CB3 — simulated (DriftGuard collision twin)"
+    spec = registry.spec("robot", device.backend)
+    if model is None and spec is not None and not spec.hardware:
+        model = spec.model or None  # the twin and the fake controller are what their spec says
     version = cfg.get("controller_version") or (", ".join(map(str, versions)) or None)
     return DeviceInfo(
         role="robot",
