@@ -28,7 +28,7 @@ from app.jobs import mismatch as mj
 from app.mismatch.cli import app as mismatch_cli
 from app.mismatch.simulate import simulate_case
 from app.settings import get_settings
-from app.storage import repository as repo
+from app.storage import analyses
 from app.storage.db import upgrade_database
 from app.web.app import create_app
 from tests.auth_helpers import sign_in
@@ -236,12 +236,14 @@ def test_queue_state_conflicts_and_a_failed_analysis(
 
     # an analysis still queued (a worker would pick it up): the page polls, a 2nd POST is 409
     with factory() as s:
-        repo.update_campaign(
+        analyses.put(
             s,
+            mj.MISMATCH_KEY,
+            "campaign",
             cid,
-            config_updates={
-                mj.MISMATCH_KEY: {"status": "queued", "run_ids": [rid], "queued_at": time.time()}
-            },
+            status="queued",
+            parameters={"run_ids": [rid]},
+            queued_at=time.time(),
         )
     assert client.get(f"/api/v1/campaigns/{cid}/mismatch").json()["status"] == "queued"
     _problem(client.post(f"/api/v1/campaigns/{cid}/mismatch"), 409, "analysis-in-progress")

@@ -7,12 +7,16 @@ the campaign's done runs (latest attempts, or the ``run_ids`` chosen when it was
 path as the CLI: :func:`app.jobs.recordings.run_to_bundle` → the bundle reader's
 :class:`~app.bundles.RunBundle` → :func:`app.mismatch.replay.run_data_from_bundle`.
 
-The state and result live on the analysed record, under :data:`MISMATCH_KEY`:
-``campaign.config["mismatch"]`` or ``run.conditions["mismatch"]`` (no schema change)::
+The state and result are a row of the ``analyses`` table (:mod:`app.storage.analyses`, kind
+:data:`MISMATCH_KEY`, the campaign or run as subject, ``run_ids`` as its parameters, the packed
+overlays as its overlay blob), read and written here as one *entry* dict::
 
     {"status": "queued" | "running" | "done" | "failed", "scope": "campaign" | "run",
      "run_ids": [...], "queued_at", "started_at", "finished_at" (epoch s), "error",
      "result": <the JSON of ``driftguard mismatch --json``>, "overlays": [...]}
+
+(Until migration 0004 the entry lived in ``campaign.config["mismatch"]`` /
+``run.conditions["mismatch"]``; the migration moved every stored one into the table.)
 
 ``result`` is :meth:`MismatchAnalyser.to_dict` with non-finite numbers as ``null`` (plus
 ``run_ids_by_name``: bundle name → stored run id); ``overlays`` holds, per run and channel,
@@ -36,8 +40,9 @@ import numpy as np
 
 from app.jobs import campaigns as cj
 from app.jobs.recordings import run_to_bundle
+from app.storage import analyses
 from app.storage import repository as repo
-from app.storage.records import Campaign, Run
+from app.storage.records import Analysis, Run
 from app.vocabulary import MISMATCH_CHANNELS, shown, shown_unit
 
 MISMATCH_KEY = "mismatch"
@@ -148,29 +153,55 @@ def _minus(a: Sequence[float | None], b: Sequence[float | None]) -> list[float |
 # --- state -----------------------------------------------------------------------------------
 
 
-def campaign_analysis(campaign: Campaign) -> dict[str, Any] | None:
+def _entry(row: Analysis | None) -> dict[str, Any] | None:
+    if row is None:
+        return None
+    return {
+        "status": row.status,
+        "scope": row.subject_kind,
+        "run_ids": [int(i) for i in row.parameters.get("run_ids") or []],
+        "queued_at": row.queued_at,
+        "started_at": row.started_at,
+        "finished_at": row.finished_at,
+        "error": row.error,
+        "result": row.result,
+        "overlays": row.overlay,
+    }
+
+
+def campaign_analysis(session, campaign_id: int) -> dict[str, Any] | None:
     """The stored analysis entry of a campaign (None if never requested)."""
-    entry = campaign.config.get(MISMATCH_KEY)
-    return dict(entry) if isinstance(entry, Mapping) else None
+    return _entry(analyses.get(session, MISMATCH_KEY, "campaign", campaign_id))
 
 
-def run_analysis(run: Run) -> dict[str, Any] | None:
+def run_analysis(session, run_id: int) -> dict[str, Any] | None:
     """The stored analysis entry of a run (None if never requested)."""
-    entry = run.conditions.get(MISMATCH_KEY)
-    return dict(entry) if isinstance(entry, Mapping) else None
+    return _entry(analyses.get(session, MISMATCH_KEY, "run", run_id))
 
 
 def _store(session, scope: str, target_id: int, entry: Mapping[str, Any]) -> None:
-    if scope == "campaign":
-        repo.update_campaign(session, target_id, config_updates={MISMATCH_KEY: dict(entry)})
-    else:
-        repo.update_run_conditions(session, target_id, {MISMATCH_KEY: dict(entry)})
+    analyses.put(
+        session,
+        MISMATCH_KEY,
+        scope,
+        target_id,
+        status=str(entry["status"]),
+        parameters={"run_ids": [int(i) for i in entry.get("run_ids") or []]},
+        result=entry.get("result"),
+        overlay=entry.get("overlays"),
+        error=entry.get("error"),
+        queued_at=float(entry.get("queued_at") or time.time()),
+        started_at=entry.get("started_at"),
+        finished_at=entry.get("finished_at"),
+    )
 
 
 def _load_entry(session, scope: str, target_id: int) -> dict[str, Any] | None:
     if scope == "campaign":
-        return campaign_analysis(repo.get_campaign(session, target_id))
-    return run_analysis(repo.get_run(session, target_id))
+        repo.get_campaign(session, target_id)  # NotFoundError for an unknown id
+        return campaign_analysis(session, target_id)
+    repo.get_run(session, target_id)
+    return run_analysis(session, target_id)
 
 
 def analysis_entry(session, scope: str, target_id: int) -> dict[str, Any] | None:
@@ -243,8 +274,7 @@ def request_campaign_analysis(
     NotFoundError for an unknown campaign; :class:`MismatchRequestError` when it has no done
     run or an analysis is already queued or running."""
     with jobs.session_factory() as session:
-        campaign = repo.get_campaign(session, campaign_id)
-        if _in_progress(campaign_analysis(campaign)):
+        if _in_progress(_load_entry(session, "campaign", campaign_id)):
             raise MismatchRequestError(
                 "analysis-in-progress",
                 "Analysis already queued",
@@ -267,7 +297,7 @@ def request_run_analysis(jobs, run_id: int) -> dict[str, Any]:
                 "Run not done",
                 f"run {run_id} is {run.status!r}; only a done run has a recording",
             )
-        if _in_progress(run_analysis(run)):
+        if _in_progress(run_analysis(session, run_id)):
             raise MismatchRequestError(
                 "analysis-in-progress",
                 "Analysis already queued",

@@ -13,8 +13,9 @@ A worker killed after it took a task off the queue but before it marked the run 
 ever. :func:`recover_orphaned_runs` therefore also re-enqueues every ``queued`` run of a
 campaign's active stage that no queued or scheduled task carries (it never started, so this is
 not a retry), re-enqueues a training stage whose task is gone and every campaign analysis (the
-headline D*, the twin breach search) left ``queued`` or ``running`` without a task (they
-compute from stored data only, so running one again is safe), and advances every active
+headline D*, the twin breach search) and every sim-vs-real mismatch analysis (an ``analyses``
+row) left ``queued`` or ``running`` without a task (they compute from stored data only, so
+running one again is safe), and advances every active
 campaign (one whose stage has nothing left to do moves on or fails, instead of staying
 ``running``). An interrupted *simulated* run is re-queued once, by itself (the twin is
 seeded: the copy repeats it; its conditions say ``"requeued_by": "recovery"``, and a copy that
@@ -30,8 +31,10 @@ import logging
 from dataclasses import dataclass
 
 from app.jobs import campaigns as campaign_jobs
+from app.jobs import mismatch as mismatch_jobs
 from app.jobs.headline import MC_RUNS
 from app.jobs.system import JobSystem
+from app.storage import analyses as analyses_store
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError
 
@@ -58,6 +61,9 @@ class Recovery:
     requeued_analyses: tuple[tuple[int, str], ...] = ()
     #: (interrupted simulated run, its re-queued copy)
     retried_runs: tuple[tuple[int, int], ...] = ()
+    #: (subject kind, id) of sim-vs-real mismatch analyses (``analyses`` rows) left ``queued``
+    #: or ``running`` with no task to carry them, queued again with the same runs
+    requeued_mismatch: tuple[tuple[str, int], ...] = ()
 
 
 RETRY_MARK = {"requeued_by": "recovery"}
@@ -86,9 +92,21 @@ def pending_work(system: JobSystem) -> tuple[set[int], set[int]]:
 
 
 def _pending(system: JobSystem) -> tuple[set[int], set[int], set[tuple[int, str]]]:
+    runs, trainings, analyses, _ = _pending_all(system)
+    return runs, trainings, analyses
+
+
+#: The mismatch analysis tasks, by the subject kind their one argument names.
+MISMATCH_TASKS = {"driftguard.mismatch_campaign": "campaign", "driftguard.mismatch_run": "run"}
+
+
+def _pending_all(
+    system: JobSystem,
+) -> tuple[set[int], set[int], set[tuple[int, str]], set[tuple[str, int]]]:
     runs: set[int] = set()
     trainings: set[int] = set()
     analyses: set[tuple[int, str]] = set()
+    mismatch: set[tuple[str, int]] = set()
     by_task = {task: key for key, task in ANALYSIS_TASKS.items()}
     for task in [*system.huey.pending(), *system.huey.scheduled()]:
         if task.name == "driftguard.execute_runs" and task.args:
@@ -97,7 +115,33 @@ def _pending(system: JobSystem) -> tuple[set[int], set[int], set[tuple[int, str]
             trainings.add(int(task.args[0]))
         elif task.name in by_task and task.args:
             analyses.add((int(task.args[0]), by_task[task.name]))
-    return runs, trainings, analyses
+        elif task.name in MISMATCH_TASKS and task.args:
+            mismatch.add((MISMATCH_TASKS[task.name], int(task.args[0])))
+    return runs, trainings, analyses, mismatch
+
+
+def _requeue_lost_mismatch(system: JobSystem) -> list[tuple[str, int]]:
+    """Queue again each mismatch analysis (``analyses`` row) left ``queued`` or ``running``
+    that no task carries: it reads stored runs only, so running it again is safe. A
+    ``running`` one is set back to ``queued`` (same runs) so that the task takes it."""
+    *_, carried = _pending_all(system)
+    lost: list[tuple[str, int]] = []
+    with system.session_factory() as s:
+        for a in analyses_store.unfinished(s, kinds=[mismatch_jobs.MISMATCH_KEY]):
+            key = (a.subject_kind, a.subject_id)
+            if key in carried:
+                continue
+            if a.status == "running":
+                analyses_store.put(
+                    s, a.kind, a.subject_kind, a.subject_id, status="queued", started_at=None
+                )
+            lost.append(key)
+    for subject_kind, subject_id in lost:
+        if subject_kind == "campaign":
+            system.enqueue_mismatch_campaign(subject_id)
+        else:
+            system.enqueue_mismatch_run(subject_id)
+    return lost
 
 
 def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
@@ -196,14 +240,15 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
     retried = _retry_simulated(system, retry)
     requeued, retrained, active = _requeue_lost_work(system)
     analyses = _requeue_lost_analyses(system)
+    mismatch = _requeue_lost_mismatch(system)
     for cid in sorted(campaigns | set(active)):
         campaign_jobs.advance_campaign(system, cid)
-    if interrupted or released or requeued or retrained or analyses:
+    if interrupted or released or requeued or retrained or analyses or mismatch:
         log.warning("recovered %d orphaned run(s) %s (simulated ones re-queued: %s); released "
-                    "lock(s) %s; queued again %d run(s) %s, training of campaign(s) %s and "
-                    "analyses %s whose task was lost", len(interrupted), interrupted, retried,
-                    sorted(released), len(requeued), requeued, retrained,
-                    analyses)  # fmt: skip
+                    "lock(s) %s; queued again %d run(s) %s, training of campaign(s) %s, "
+                    "analyses %s and mismatch analyses %s whose task was lost",
+                    len(interrupted), interrupted, retried, sorted(released), len(requeued),
+                    requeued, retrained, analyses, mismatch)  # fmt: skip
     return Recovery(
         tuple(interrupted),
         tuple(sorted(released)),
@@ -211,6 +256,7 @@ def recover_orphaned_runs(system: JobSystem) -> Recovery:
         tuple(retrained),
         tuple(analyses),
         tuple(retried),
+        tuple(mismatch),
     )
 
 

@@ -675,7 +675,7 @@ def campaign_report_data(
     summaries_ = tuple(run_summary(r) for r in runs)
     traces = tuple(t for t in (trace_of(session, r) for r in representative_runs(runs)) if t)
     integrity = integrity_of(session, runs)
-    mismatch = mismatch_info(mj.campaign_analysis(campaign), "campaign", campaign.id)
+    mismatch = mismatch_info(mj.campaign_analysis(session, campaign.id), "campaign", campaign.id)
     blob = _results_json(
         _payload("campaign", campaign, region, summaries_, conditions, allowable, model, integrity)
         | _mismatch_payload(mismatch)
@@ -741,10 +741,10 @@ def run_report_data(
     summary = (run_summary(run),)
     trace = trace_of(session, run) if run.status == "done" else None
     integrity = integrity_of(session, runs)
-    mismatch = mismatch_info(mj.run_analysis(run), "run", run.id)
+    mismatch = mismatch_info(mj.run_analysis(session, run.id), "run", run.id)
     if mismatch is None:
         whole = mismatch_info(
-            mj.campaign_analysis(campaign), "campaign", campaign.id, prefer_run=run.id
+            mj.campaign_analysis(session, campaign.id), "campaign", campaign.id, prefer_run=run.id
         )
         mismatch = whole if whole is not None and run.id in whole.run_ids else None
     blob = _results_json(

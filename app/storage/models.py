@@ -285,3 +285,38 @@ class AuditRow(Base):
     detail: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     prev_sha256: Mapped[str] = mapped_column(String(64))
     sha256: Mapped[str] = mapped_column(String(64))
+
+
+#: Allowed values of ``analyses.status`` and ``analyses.subject_kind`` (CHECK constraints).
+ANALYSIS_STATUSES: tuple[str, ...] = ("queued", "running", "done", "failed")
+ANALYSIS_SUBJECTS: tuple[str, ...] = ("campaign", "run")
+
+
+class AnalysisRow(Base):
+    """A background analysis of a stored campaign or run (e.g. ``kind`` ``"mismatch"``): its
+    state, the parameters it was asked with, its result and a binary overlay. One row per kind
+    and subject: asking again replaces it. The job row is the truth, as for runs."""
+
+    __tablename__ = "analyses"
+    __table_args__ = (
+        CheckConstraint(_in_list("status", ANALYSIS_STATUSES), name="status"),
+        CheckConstraint(_in_list("subject_kind", ANALYSIS_SUBJECTS), name="subject_kind"),
+        UniqueConstraint("kind", "subject_kind", "subject_id"),
+        Index("ix_analyses_status", "status"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(32))
+    subject_kind: Mapped[str] = mapped_column(String(16))
+    #: The campaign's or run's id (no foreign key: the subject kind says which table).
+    subject_id: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    #: What it was asked with (e.g. ``{"run_ids": [...]}``).
+    parameters: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    #: zlib-compressed JSON of the analysis's overlay data (large; read only by the pages/PDF).
+    overlay: Mapped[bytes | None] = mapped_column(LargeBinary)
+    error: Mapped[str | None] = mapped_column(Text)
+    queued_at: Mapped[float] = mapped_column(Double, default=_now_s)
+    started_at: Mapped[float | None] = mapped_column(Double)
+    finished_at: Mapped[float | None] = mapped_column(Double)

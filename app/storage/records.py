@@ -98,6 +98,25 @@ class Campaign:
 
 
 @dataclass(frozen=True)
+class Analysis:
+    """A background analysis of a campaign or run (``analyses`` row); ``overlay`` is the
+    decompressed overlay JSON (``None`` when none is stored). Times: Unix s."""
+
+    id: int
+    kind: str
+    subject_kind: str
+    subject_id: int
+    status: str
+    parameters: dict[str, Any]
+    result: dict[str, Any] | None
+    overlay: Any
+    error: str | None
+    queued_at: float
+    started_at: float | None
+    finished_at: float | None
+
+
+@dataclass(frozen=True)
 class RunSpec:
     """What to queue: set speed (deg/s), current drift (mA/s), compensation on/off, repetition,
     and every other condition (stop signal, threshold, window, cycle, pose, seed…) in
