@@ -300,6 +300,26 @@ def test_unconfirmed_limits_flagged_and_missing_analyses_explained(client: TestC
     assert "110 N UNCONFIRMED" in run_text
 
 
+def test_the_stored_twin_breach_search_is_printed(client: TestClient) -> None:
+    """The breach search job stores its state on the campaign (``config["breach"]``); the
+    report prints its result once done, and says when none is stored."""
+    from app.jobs import breach
+
+    body = {"name": "b", "preset": "custom", "speeds_deg_s": [8.0], "drifts_ma_s": [0.0],
+            "repetitions": 1, "hold_s": 1.0, "queue": True}  # fmt: skip
+    cid = _campaign(client, body)["id"]
+    _, before, _ = _pdf(client, f"/api/v1/campaigns/{cid}/report.pdf")
+    assert "No twin breach search is stored for this campaign" in before
+    breach.queue(client.app.state.runtime.jobs, cid)  # immediate queue: computed now
+    state = client.get(f"/api/v1/campaigns/{cid}").json()["config"]["breach"]
+    assert state["status"] == "done", state
+    _, text, _ = _pdf(client, f"/api/v1/campaigns/{cid}/report.pdf")
+    section = text[text.rindex("Twin breach search") :]
+    assert f"{_n(state['result']['breach_drift_ma_s'], 1)} mA/s" in section
+    assert f"{_n(state['result']['force_at_breach_n'], 1)} N" in section
+    assert "No twin breach search is stored" not in text
+
+
 def test_unknown_ids_answer_404_problem_json(client: TestClient) -> None:
     for url in ("/api/v1/campaigns/999/report.pdf", "/api/v1/runs/999/report.pdf"):
         r = client.get(url)

@@ -278,6 +278,9 @@ class ReportData:
     allowable_drift: dict[str, Any] | None = None
     allowable_drift_note: str = ""
     breach_search: dict[str, Any] | None = None
+    #: the twin breach search job's status (``campaign.config["breach"]``): done, queued,
+    #: running, failed or "not computed"
+    breach_search_status: str = "not computed"
     #: the campaign's headline D* (``campaign.config["headline"]``, app.jobs.headline)
     headline: dict[str, Any] | None = None
     model: ModelCard | None = None

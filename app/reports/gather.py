@@ -40,6 +40,7 @@ from app.core.params import twin_device_calibration
 from app.devices import registry
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
+from app.jobs.breach import stored as breach_stored
 from app.jobs.recordings import load_recording
 from app.nn.artefact import ModelArtefactError, load_model
 from app.reports.data import (
@@ -549,6 +550,11 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _done_result(state: dict[str, Any]) -> dict[str, Any] | None:
+    """The result of a background job's stored state when it is done, else ``None``."""
+    return state.get("result") if state.get("status") == "done" else None
+
+
 #: Samples per overlaid channel fetched for print (as ``figures.MAX_POINTS`` decimates to).
 OVERLAY_PRINT_POINTS = 1200
 
@@ -704,7 +710,8 @@ def campaign_report_data(
         traces=traces,
         allowable_drift=allowable,
         allowable_drift_note=note,
-        breach_search=campaign.config.get("breach_search"),
+        breach_search=_done_result(breach_stored(campaign)),
+        breach_search_status=str(breach_stored(campaign).get("status", "not computed")),
         headline=campaign.config.get("headline"),
         model=model,
         model_note=model_note,

@@ -1359,9 +1359,15 @@ def _allowable(pdf: _Doc) -> None:
             ]
         )
     else:
+        status = d.breach_search_status
         pdf.para(
-            "No twin breach search is stored for this campaign (it is run by `driftguard "
-            "replicate`); only the fit above is reported.",
+            (
+                "No twin breach search is stored for this campaign (it runs in the background "
+                "when a campaign is done, or from its allowable-drift page)"
+                if status == "not computed"
+                else f"The twin breach search of this campaign is {status}, not done"
+            )
+            + "; only the fit above is reported.",
             size=8,
             color=MUTED,
         )
