@@ -202,6 +202,9 @@ def test_the_campaign_report_prints_the_comparison_when_asked(web_client):
     start = text.rindex(f"9 Comparison with campaign {a}\n")  # the heading, not the contents
     section = text[start : text.rindex("10 Data integrity")]
     cmp = client.get("/api/v1/compare/campaigns", params={"a": a, "b": b}).json()
+    assert cmp["a"]["force_limit_n"] == cmp["b"]["force_limit_n"] == 160.0
+    assert "quasi-static limit 160 N" in cmp["b"]["force_limit_label"]
+    assert "black dashed: the body region's quasi-static force limit" in section
     for row in cmp["conditions"]:
         assert f"{row['a']['force_mean_n']:.1f} ±" in section
         assert f"{row['difference_n']:.1f}" in section

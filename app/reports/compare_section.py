@@ -107,5 +107,5 @@ def render(pdf: _Doc, title: str) -> None:
         svg,
         f"Comparison: steady-state force (mean ± SD) against drift rate, campaign A "
         f"({a['campaign_id']}) dashed, campaign B ({b['campaign_id']}) solid; compensation off "
-        "red, on blue.",
+        "red, on blue; black dashed: the body region's quasi-static force limit.",
     )

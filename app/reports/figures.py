@@ -424,7 +424,7 @@ def allowable_drift_svg(result: dict[str, Any]) -> Figure:
 @_locked
 def comparison_svg(cmp: dict[str, Any]) -> Figure:
     """Campaign against campaign: steady-state force (N, mean ± 1 SD) against drift rate
-    (mA/s) per compensation mode, campaign A dashed, B solid."""
+    (mA/s) per compensation mode, campaign A dashed, B solid, with each side's region limit."""
     with rc_context(_RC):
         fig = Figure(figsize=(WIDTH_IN, 2.6), layout="constrained")
         ax = fig.subplots()
@@ -451,6 +451,13 @@ def comparison_svg(cmp: dict[str, Any]) -> Figure:
                     color=color,
                     label=f"{side.upper()}: campaign {cmp[side]['campaign_id']}, {_label(comp)}",
                 )
+        limits = {
+            cmp[side]["force_limit_n"]: cmp[side]["force_limit_label"]
+            for side in ("a", "b")
+            if cmp[side].get("force_limit_n") is not None
+        }
+        for value, text in sorted(limits.items()):
+            ax.axhline(value, color=COLOR_LIMIT, ls="--", lw=0.8, label=text)
         ax.set_xlabel("injected current drift rate (mA/s)")
         ax.set_ylabel("steady-state force (N)")
         ax.grid(True)

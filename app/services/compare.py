@@ -24,7 +24,8 @@ from app.vocabulary import label
 
 
 def campaign_comparison(session: Session, a_id: int, b_id: int) -> dict[str, Any]:
-    """Campaign ``b_id`` against ``a_id`` (NotFoundError for an unknown id)."""
+    """Campaign ``b_id`` against ``a_id`` (NotFoundError for an unknown id); each side names
+    its body region's quasi-static force limit (N) with the words the figures print."""
     out: dict[str, Any] = {"alpha": ALPHA}
     tables = []
     for side, cid in (("a", a_id), ("b", b_id)):
@@ -33,11 +34,15 @@ def campaign_comparison(session: Session, a_id: int, b_id: int) -> dict[str, Any
         table = summaries.condition_table(runs, campaign.body_region)
         tables.append(table)
         headline = stored_headline(campaign)
+        region = get_region(campaign.body_region or DEFAULT_REGION)
         out[side] = {
             "campaign_id": campaign.id,
             "name": campaign.name,
             "status": campaign.status,
             "body_region": campaign.body_region,
+            "force_limit_n": region.force_quasi_static_n,
+            "force_limit_label": f"{region.name} quasi-static limit "
+            f"{region.force_quasi_static_n:g} N",
             "verdict": summaries.campaign_verdict(campaign, runs),
             "headline": headline,
         }
