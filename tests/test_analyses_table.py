@@ -1,6 +1,7 @@
-"""The analyses table (#11 item 4): mismatch analyses are rows with a status CHECK, not JSON in
-the analysed record; migration 0004 moves stored entries in (and the downgrade back out) without
-losing a field; a worker start queues again an analysis whose task was lost."""
+"""The analyses table (#11 item 4): mismatch analyses, the headline D* and the twin breach
+search are rows with a status CHECK, not JSON in the analysed record; migration 0004 moves
+stored entries in (and the downgrade back out) without losing a field; a worker start queues
+again an analysis whose task was lost."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from huey import MemoryHuey
 from sqlalchemy import text
 from sqlalchemy.exc import IntegrityError
 
+from app.jobs import breach, headline
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
 from app.jobs.campaigns import CampaignRequest
@@ -38,6 +40,11 @@ REQ = CampaignRequest(
 )
 
 OVERLAYS = [{"run_id": 1, "channel": "current", "t_s": "abc", "codec": "f32-zlib-b64"}]
+#: the headline D* and the breach search as they were stored in campaign.config before 0004
+STATES = {
+    "headline": {"status": "done", "modes": {"off": {"d_star_ma_s": 419.0}}},
+    "breach": {"status": "failed", "region": "lower_arm_wrist", "seed": 3, "error": "boom"},
+}
 DONE = {
     "status": "done",
     "scope": "campaign",
@@ -81,7 +88,7 @@ def test_the_migration_moves_stored_entries_in_and_back_out(tmp_path: Path) -> N
                 "INSERT INTO campaigns (id, name, status, config, created_at, updated_at) "
                 "VALUES (1, 'c', 'done', :cfg, 0, 0)"
             ),
-            {"cfg": json.dumps({"request": {"seed": 3}, "mismatch": DONE})},
+            {"cfg": json.dumps({"request": {"seed": 3}, "mismatch": DONE, **STATES})},
         )
         cond = {"seed": 3, "mismatch": {**DONE, "scope": "run", "status": "queued"}}
         c.execute(
@@ -99,6 +106,9 @@ def test_the_migration_moves_stored_entries_in_and_back_out(tmp_path: Path) -> N
         assert "mismatch" not in repo.get_campaign(s, 1).config
         assert repo.get_campaign(s, 1).config["request"] == {"seed": 3}
         assert "mismatch" not in repo.get_run(s, 1).conditions
+        assert not set(STATES) & set(repo.get_campaign(s, 1).config)
+        assert headline.stored(s, 1) == STATES["headline"]
+        assert breach.stored(s, 1) == STATES["breach"]
         moved = mj.analysis_entry(s, "campaign", 1)
         assert moved == DONE
         assert mj.analysis_entry(s, "run", 1)["status"] == "queued"
@@ -110,6 +120,7 @@ def test_the_migration_moves_stored_entries_in_and_back_out(tmp_path: Path) -> N
         cond = c.execute(text("SELECT conditions FROM runs")).scalar()
     engine.dispose()
     assert json.loads(cfg)["mismatch"] == DONE
+    assert {k: json.loads(cfg)[k] for k in STATES} == STATES
     assert json.loads(cond)["mismatch"]["status"] == "queued"
 
 

@@ -10,6 +10,7 @@ from huey import MemoryHuey
 from huey.exceptions import TaskLockedException
 from sqlalchemy import text
 
+from app.jobs import analysis_state
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignRequest
 from app.jobs.recovery import LOST_TASK_MESSAGE, ORPHAN_MESSAGE, pending_work, recover_orphaned_runs
@@ -169,7 +170,7 @@ def test_a_training_stage_whose_task_was_lost_is_queued_again(factory) -> None:
 
 
 def test_campaign_analyses_left_running_by_a_dead_worker_are_queued_again(factory) -> None:
-    """The headline D* and the breach search store their status on the campaign: one left
+    """The headline D* and the breach search store their status as analyses rows: one left
     ``running`` (its worker died) or ``queued`` (its task lost) is queued again, once; a done
     one is left alone. Run again, they finish."""
     huey = MemoryHuey(immediate=False)
@@ -177,10 +178,9 @@ def test_campaign_analyses_left_running_by_a_dead_worker_are_queued_again(factor
     with factory() as s:
         a = cj.create_campaign(s, REQ).id
         b = cj.create_campaign(s, REQ).id
-        repo.update_campaign(
-            s, a, config_updates={"headline": {"status": "running"}, "breach": {"status": "queued"}}
-        )
-        repo.update_campaign(s, b, config_updates={"breach": {"status": "done", "result": {}}})
+        analysis_state.save(s, "headline", a, {"status": "running"})
+        analysis_state.save(s, "breach", a, {"status": "queued"})
+        analysis_state.save(s, "breach", b, {"status": "done", "result": {}})
     recovery = recover_orphaned_runs(system)
     assert sorted(recovery.requeued_analyses) == [(a, "breach"), (a, "headline")]
     names = sorted(t.name for t in huey.pending() if "execute_runs" not in t.name)
@@ -190,7 +190,7 @@ def test_campaign_analyses_left_running_by_a_dead_worker_are_queued_again(factor
 
     breach.compute_and_store(system, a)
     with factory() as s:
-        state = breach.stored(repo.get_campaign(s, a))
+        state = breach.stored(s, a)
     assert state["status"] == "done" and state["result"]["limit_n"] == pytest.approx(160.0)
     assert state["result"]["breach_drift_ma_s"] > 0
 

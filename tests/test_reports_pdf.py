@@ -301,7 +301,7 @@ def test_unconfirmed_limits_flagged_and_missing_analyses_explained(client: TestC
 
 
 def test_the_stored_twin_breach_search_is_printed(client: TestClient) -> None:
-    """The breach search job stores its state on the campaign (``config["breach"]``); the
+    """The breach search job stores its state as an analyses row (kind ``"breach"``); the
     report prints its result once done, and says when none is stored."""
     from app.jobs import breach
 
@@ -311,7 +311,8 @@ def test_the_stored_twin_breach_search_is_printed(client: TestClient) -> None:
     _, before, _ = _pdf(client, f"/api/v1/campaigns/{cid}/report.pdf")
     assert "No twin breach search is stored for this campaign" in before
     breach.queue(client.app.state.runtime.jobs, cid)  # immediate queue: computed now
-    state = client.get(f"/api/v1/campaigns/{cid}").json()["config"]["breach"]
+    with client.app.state.runtime.session_factory() as s:
+        state = breach.stored(s, cid)
     assert state["status"] == "done", state
     _, text, _ = _pdf(client, f"/api/v1/campaigns/{cid}/report.pdf")
     section = text[text.rindex("Twin breach search") :]

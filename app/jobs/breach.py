@@ -3,9 +3,10 @@
 The search bisects the drift rate at which the simulated UR10 twin (default plant, 4 °/s, no
 compensation) first drives the surrogate past the campaign's body-region limit: a few seconds
 of twin runs, so it never runs inside a GET. It is queued when a campaign is done (with the
-headline D*) or from the page's button, and stored on the campaign:
-``campaign.config["breach"]`` is ``{"status": "queued" | "running" | "done" | "failed",
-"region": id, "seed": n, "result": {...}, "error": ...}``; ``result`` is
+headline D*) or from the page's button, and stored as the campaign's ``"breach"`` row of the
+analyses table (:mod:`app.jobs.analysis_state`), read as
+``{"status": "queued" | "running" | "done" | "failed", "region": id, "seed": n,
+"result": {...}, "error": ...}``; ``result`` is
 :func:`app.compensator.breach_search`'s dict (``breach_drift_ma_s``, ``bracket_lo_ma_s``,
 ``bracket_hi_ma_s``, ``force_at_breach_n``, ``limit_n``, ``n_evaluations``,
 ``run_duration_s``, ``note``).
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from app.analysis.iso15066 import DEFAULT_REGION
 from app.core.params import PlantParams
+from app.jobs import analysis_state
 from app.jobs.campaigns import BREACH_KEY
 from app.storage import repository as repo
 from app.storage.records import Campaign
@@ -37,18 +39,18 @@ def seed_of(campaign: Campaign) -> int:
     return int(campaign.config.get("request", {}).get("seed", 0)) + SEED_OFFSET
 
 
-def stored(campaign: Campaign) -> dict[str, Any]:
+def stored(session, campaign_id: int) -> dict[str, Any]:
     """The stored search (``{"status": "not computed"}`` when none was queued)."""
-    return dict(campaign.config.get(KEY) or {"status": "not computed"})
+    return analysis_state.load(session, KEY, campaign_id)
 
 
 def queue(system: JobSystem, campaign_id: int) -> None:
     """Mark the search queued and queue its task (an active one is left as it is)."""
     with system.session_factory() as s:
-        campaign = repo.get_campaign(s, campaign_id)
-        if stored(campaign)["status"] in ACTIVE:
+        repo.get_campaign(s, campaign_id)  # NotFoundError for an unknown campaign
+        if stored(s, campaign_id)["status"] in ACTIVE:
             return
-        repo.update_campaign(s, campaign_id, config_updates={KEY: {"status": "queued"}})
+        analysis_state.save(s, KEY, campaign_id, {"status": "queued"})
     system.enqueue_breach_search(campaign_id)
 
 
@@ -65,7 +67,7 @@ def compute_and_store(system: JobSystem, campaign_id: int) -> None:
         region = campaign.body_region or DEFAULT_REGION
         seed = seed_of(campaign)
         state = {"region": region, "seed": seed}
-        repo.update_campaign(s, campaign_id, config_updates={KEY: {"status": "running", **state}})
+        analysis_state.save(s, KEY, campaign_id, {"status": "running", **state})
     try:
         result = _json_safe(breach_search(PlantParams(), region, seed=seed))
     except Exception as exc:  # stored and shown; the campaign is untouched
@@ -78,7 +80,7 @@ def compute_and_store(system: JobSystem, campaign_id: int) -> None:
     else:
         final = {"status": "done", **state, "result": result}
     with system.session_factory() as s:
-        repo.update_campaign(s, campaign_id, config_updates={KEY: final})
+        analysis_state.save(s, KEY, campaign_id, final)
 
 
 __all__ = ["KEY", "compute_and_store", "queue", "seed_of", "stored"]

@@ -61,6 +61,7 @@ from app.devices.stored_config import (
     driven_robot_backends,
     robot_device,
 )
+from app.jobs import analysis_state
 from app.jobs.recordings import calibration_to_conditions
 from app.storage import repository as repo
 from app.storage.errors import IllegalTransitionError, NotFoundError
@@ -546,14 +547,8 @@ def advance_campaign(system: JobSystem, campaign_id: int) -> None:
             refresh_uncertainty(s, campaign_id)
             done = repo.set_campaign_status_if(s, campaign_id, [stage["status"]], "done")
             if done is not None and system.headline_mc_runs > 0:
-                repo.update_campaign(
-                    s,
-                    campaign_id,
-                    config_updates={
-                        HEADLINE_KEY: {"status": "queued"},
-                        BREACH_KEY: {"status": "queued"},
-                    },
-                )
+                for key in (HEADLINE_KEY, BREACH_KEY):
+                    analysis_state.save(s, key, campaign_id, {"status": "queued"})
                 system.enqueue_allowable_drift(campaign_id)
                 system.enqueue_breach_search(campaign_id)
             return

@@ -1,9 +1,9 @@
 """The campaign's headline allowable drift D* per compensation mode, computed once in the
-background when a campaign is done and stored on it (``campaign.config["headline"]``), so
-the web page, the PDF and the API show the same numbers without a synchronous sweep.
-
-``config["headline"]`` is ``{"status": "queued" | "running" | "done" | "failed", "modes":
-{"off": {...}, "on": {...}}, "error": ...}``; each mode is
+background when a campaign is done and stored as its ``"headline"`` row of the analyses table
+(:mod:`app.jobs.analysis_state`), so the web page, the PDF and the API show the same numbers
+without a synchronous sweep. Read back it is
+``{"status": "queued" | "running" | "done" | "failed", "modes": {"off": {...}, "on": {...}},
+"error": ...}``; each mode is
 :func:`app.analysis.drift_probability.headline_drift`'s dict (``d_star_ma_s``,
 ``cumulative_a``, ``confidence``, ``probability``, ...).
 """
@@ -19,6 +19,7 @@ from app.analysis.validity import verdict_view
 from app.core.conditions import RunConditions
 from app.core.control import PIDGains
 from app.core.params import PlantParams
+from app.jobs import analysis_state
 from app.jobs import campaigns as campaign_jobs
 from app.storage import repository as repo
 from app.storage.records import Campaign, Run
@@ -95,37 +96,35 @@ def compute(session, campaign: Campaign, *, n_runs: int = MC_RUNS) -> dict[str, 
 
 
 def mark_queued(session, campaign_id: int) -> None:
-    repo.update_campaign(session, campaign_id, config_updates={KEY: {"status": "queued"}})
+    analysis_state.save(session, KEY, campaign_id, {"status": "queued"})
 
 
 def compute_and_store(system: JobSystem, campaign_id: int, *, n_runs: int = MC_RUNS) -> None:
-    """The ``allowable_drift`` task: compute and store ``config["headline"]``."""
+    """The ``allowable_drift`` task: compute and store the headline."""
     with system.session_factory() as s:
         campaign = repo.get_campaign(s, campaign_id)
-        repo.update_campaign(s, campaign_id, config_updates={KEY: {"status": "running"}})
+        analysis_state.save(s, KEY, campaign_id, {"status": "running"})
         try:
             modes = compute(s, campaign, n_runs=n_runs)
         except Exception as exc:  # stored, shown; the campaign's runs are untouched
-            repo.update_campaign(
+            s.rollback()
+            analysis_state.save(
                 s,
+                KEY,
                 campaign_id,
-                config_updates={
-                    KEY: {
-                        "status": "failed",
-                        "error": f"{type(exc).__name__}: {exc}",
-                        "traceback": traceback.format_exc(limit=5),
-                    }
+                {
+                    "status": "failed",
+                    "error": f"{type(exc).__name__}: {exc}",
+                    "traceback": traceback.format_exc(limit=5),
                 },
             )
             return
-        repo.update_campaign(
-            s, campaign_id, config_updates={KEY: {"status": "done", "modes": modes}}
-        )
+        analysis_state.save(s, KEY, campaign_id, {"status": "done", "modes": modes})
 
 
-def stored(campaign: Campaign) -> dict[str, Any]:
+def stored(session, campaign_id: int) -> dict[str, Any]:
     """The stored headline (``{"status": "not computed"}`` when none was queued)."""
-    return dict(campaign.config.get(KEY) or {"status": "not computed"})
+    return analysis_state.load(session, KEY, campaign_id)
 
 
 def queue(system: JobSystem, campaign_id: int, *, n_runs: int | None = None) -> None:

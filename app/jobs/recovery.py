@@ -78,7 +78,7 @@ LOST_TASK_MESSAGE = (
 )
 
 
-#: Campaign analyses stored as ``config[key]["status"]``: key → the task that computes it.
+#: Campaign analyses (rows of the analyses table, by kind): kind → the task that computes it.
 ANALYSIS_TASKS = {
     campaign_jobs.HEADLINE_KEY: "driftguard.allowable_drift",
     campaign_jobs.BREACH_KEY: "driftguard.breach_search",
@@ -150,11 +150,9 @@ def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
     _, _, carried = _pending(system)
     lost: list[tuple[int, str]] = []
     with system.session_factory() as s:
-        for c in _all_campaigns(s):
-            for key in ANALYSIS_TASKS:
-                state = (c.config or {}).get(key) or {}
-                if state.get("status") in ("queued", "running") and (c.id, key) not in carried:
-                    lost.append((c.id, key))
+        for a in analyses_store.unfinished(s, kinds=list(ANALYSIS_TASKS)):
+            if a.subject_kind == "campaign" and (a.subject_id, a.kind) not in carried:
+                lost.append((a.subject_id, a.kind))
     for cid, key in lost:
         if key == campaign_jobs.HEADLINE_KEY:
             system.enqueue_allowable_drift(cid, n_runs=system.headline_mc_runs or MC_RUNS)

@@ -278,10 +278,10 @@ class ReportData:
     allowable_drift: dict[str, Any] | None = None
     allowable_drift_note: str = ""
     breach_search: dict[str, Any] | None = None
-    #: the twin breach search job's status (``campaign.config["breach"]``): done, queued,
+    #: the twin breach search job's status (the analyses table, kind ``"breach"``): done, queued,
     #: running, failed or "not computed"
     breach_search_status: str = "not computed"
-    #: the campaign's headline D* (``campaign.config["headline"]``, app.jobs.headline)
+    #: the campaign's headline D* (app.jobs.headline.stored; None: not computed)
     headline: dict[str, Any] | None = None
     model: ModelCard | None = None
     model_note: str = ""

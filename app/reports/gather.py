@@ -41,6 +41,7 @@ from app.devices import registry
 from app.jobs import campaigns as cj
 from app.jobs import mismatch as mj
 from app.jobs.breach import stored as breach_stored
+from app.jobs.headline import stored as headline_stored
 from app.jobs.recordings import load_recording
 from app.nn.artefact import ModelArtefactError, load_model
 from app.reports.data import (
@@ -550,6 +551,11 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _stored_or_none(state: dict[str, Any]) -> dict[str, Any] | None:
+    """A background job's stored state, or ``None`` when it was never asked for."""
+    return None if state.get("status") == "not computed" else state
+
+
 def _done_result(state: dict[str, Any]) -> dict[str, Any] | None:
     """The result of a background job's stored state when it is done, else ``None``."""
     return state.get("result") if state.get("status") == "done" else None
@@ -586,6 +592,7 @@ def _payload(
     allowable: dict[str, Any] | None,
     model: ModelCard | None,
     integrity: Sequence[SeriesHash],
+    headline: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     return {
         "format": "driftguard-report-results/1",
@@ -610,7 +617,7 @@ def _payload(
             for r in runs
         ],
         "allowable_drift": allowable,
-        "allowable_drift_headline": campaign.config.get("headline"),
+        "allowable_drift_headline": headline,
         "campaign_verdict": campaign.config.get("verdict"),
         "model": None
         if model is None
@@ -662,6 +669,7 @@ def campaign_report_data(
         if overlay_runs is None
         else run_overlay(session, overlay_runs, overlay_align, max_points=OVERLAY_PRINT_POINTS)
     )
+    headline = _stored_or_none(headline_stored(session, campaign_id))
     every = cj.all_runs(session, campaign_id)
     runs = cj.latest_attempts(every)
     superseded = len(every) - len(runs)
@@ -683,7 +691,17 @@ def campaign_report_data(
     integrity = integrity_of(session, runs)
     mismatch = mismatch_info(mj.campaign_analysis(session, campaign.id), "campaign", campaign.id)
     blob = _results_json(
-        _payload("campaign", campaign, region, summaries_, conditions, allowable, model, integrity)
+        _payload(
+            "campaign",
+            campaign,
+            region,
+            summaries_,
+            conditions,
+            allowable,
+            model,
+            integrity,
+            headline,
+        )
         | _mismatch_payload(mismatch)
         | ({} if comparison is None else {"comparison": comparison})
         | ({} if overlay is None else {"overlay": _overlay_payload(overlay)})
@@ -710,9 +728,9 @@ def campaign_report_data(
         traces=traces,
         allowable_drift=allowable,
         allowable_drift_note=note,
-        breach_search=_done_result(breach_stored(campaign)),
-        breach_search_status=str(breach_stored(campaign).get("status", "not computed")),
-        headline=campaign.config.get("headline"),
+        breach_search=_done_result(breach_stored(session, campaign.id)),
+        breach_search_status=str(breach_stored(session, campaign.id)["status"]),
+        headline=headline,
         model=model,
         model_note=model_note,
         integrity=integrity,
@@ -755,7 +773,17 @@ def run_report_data(
         )
         mismatch = whole if whole is not None and run.id in whole.run_ids else None
     blob = _results_json(
-        _payload("run", campaign, region, summary, (), None, model, integrity)
+        _payload(
+            "run",
+            campaign,
+            region,
+            summary,
+            (),
+            None,
+            model,
+            integrity,
+            _stored_or_none(headline_stored(session, campaign.id)),
+        )
         | _mismatch_payload(mismatch)
     )
     digest = hashlib.sha256(blob).hexdigest()

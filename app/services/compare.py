@@ -33,7 +33,7 @@ def campaign_comparison(session: Session, a_id: int, b_id: int) -> dict[str, Any
         runs = cj.latest_attempts(cj.all_runs(session, cid))
         table = summaries.condition_table(runs, campaign.body_region)
         tables.append(table)
-        headline = stored_headline(campaign)
+        headline = stored_headline(session, campaign.id)
         region = get_region(campaign.body_region or DEFAULT_REGION)
         out[side] = {
             "campaign_id": campaign.id,

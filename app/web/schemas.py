@@ -271,11 +271,13 @@ class CampaignOut(CreatedUtc, UpdatedUtc):
     )
 
     @classmethod
-    def of(cls, c: Campaign) -> CampaignOut:
+    def of(cls, c: Campaign, headline: dict[str, Any] | None = None) -> CampaignOut:
+        """The campaign as JSON; ``headline``: its stored D* (:func:`app.jobs.headline.stored`,
+        which the caller reads in its session; ``None``: not computed)."""
         return cls(
             **asdict(c),
             verdict=c.config.get("verdict"),
-            headline=c.config.get("headline") or {"status": "not computed"},
+            headline=headline or {"status": "not computed"},
         )
 
 

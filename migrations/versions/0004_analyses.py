@@ -1,13 +1,15 @@
-"""Analyses table: background analyses (the sim-vs-real mismatch) move out of the analysed
-record's JSON (``campaigns.config["mismatch"]``, ``runs.conditions["mismatch"]``) into rows
-with a status CHECK constraint; the downgrade moves them back.
+"""Analyses table: background analyses move out of the analysed record's JSON into rows with a
+status CHECK constraint — the sim-vs-real mismatch (``campaigns.config["mismatch"]``,
+``runs.conditions["mismatch"]``), the headline D* (``campaigns.config["headline"]``) and the twin
+breach search (``campaigns.config["breach"]``); the downgrade moves them back.
 
 Revision ID: 0004
 Revises: 0003
 Create Date: 2026-12-23
 
 Neither key is part of a seal (campaign seals cover the identity and the runs' seals, run seals
-leave the post-run ``mismatch`` key out), so moving them changes no seal.
+leave the post-run ``mismatch`` key out), so moving them changes no seal. A headline or
+breach state is stored as status + error + the rest of its keys as the result JSON.
 """
 import json
 import zlib
@@ -45,6 +47,8 @@ _subjects = {
     'run': sa.table('runs', sa.column('id', sa.Integer), sa.column('conditions', sa.JSON)),
 }
 _JSON_COLUMN = {'campaign': 'config', 'run': 'conditions'}
+#: Campaign job states stored as {"status", "error", ...rest} (app.jobs.analysis_state)
+_STATE_KINDS = ('headline', 'breach')
 
 
 def _pack(value: Any) -> bytes | None:
@@ -102,11 +106,56 @@ def upgrade() -> None:
             )
             rest = {k: v for k, v in doc.items() if k != _KEY}
             bind.execute(table.update().where(table.c.id == row_id).values({column.name: rest}))
+    campaigns = _subjects['campaign']
+    for row_id, doc in bind.execute(sa.select(campaigns.c.id, campaigns.c.config)).all():
+        doc = doc or {}
+        moved = [k for k in _STATE_KINDS if isinstance(doc.get(k), dict)]
+        for kind in moved:
+            state = doc[kind]
+            status = state.get('status')
+            known = status in _STATUSES
+            bind.execute(
+                _analyses.insert().values(
+                    kind=kind,
+                    subject_kind='campaign',
+                    subject_id=row_id,
+                    status=status if known else 'failed',
+                    parameters={},
+                    result={k: v for k, v in state.items() if k not in ('status', 'error')},
+                    overlay=None,
+                    error=state.get('error') if known else
+                    f'moved from a state with status {status!r}',
+                    queued_at=0.0,
+                    started_at=None,
+                    finished_at=None,
+                )
+            )
+        if moved:
+            rest = {k: v for k, v in doc.items() if k not in moved}
+            bind.execute(
+                campaigns.update().where(campaigns.c.id == row_id).values(config=rest)
+            )
 
 
 def downgrade() -> None:
     """Downgrade schema."""
     bind = op.get_bind()
+    campaigns = _subjects['campaign']
+    states = bind.execute(
+        sa.select(_analyses).where(_analyses.c.kind.in_(_STATE_KINDS))
+    ).mappings().all()
+    for a in states:
+        doc = bind.execute(
+            sa.select(campaigns.c.config).where(campaigns.c.id == a['subject_id'])
+        ).scalar()
+        state = {**(a['result'] or {}), 'status': a['status']}
+        if a['error'] is not None:
+            state['error'] = a['error']
+        bind.execute(
+            campaigns.update()
+            .where(campaigns.c.id == a['subject_id'])
+            .values(config={**(doc or {}), a['kind']: state})
+        )
     rows = bind.execute(sa.select(_analyses).where(_analyses.c.kind == _KEY)).mappings().all()
     for a in rows:
         table = _subjects[a['subject_kind']]

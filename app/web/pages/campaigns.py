@@ -565,7 +565,7 @@ def campaign_allowable_drift(
             "analysis": analysis,
             "band": band,
             "problem": problem,
-            "headline": stored_headline(campaign),
+            "headline": stored_headline(session, campaign.id),
         },
     )
 
@@ -590,7 +590,7 @@ def campaign_breach_search(
     return render(
         request,
         "campaigns/_breach.html",
-        {"state": breach_jobs.stored(campaign), "campaign": campaign},
+        {"state": breach_jobs.stored(session, campaign.id), "campaign": campaign},
     )
 
 

@@ -11,6 +11,7 @@ from fastapi.responses import Response
 
 from app.bundles import read_case, write_bundle, write_case
 from app.jobs import campaigns as cj
+from app.jobs.headline import stored as stored_headline
 from app.jobs.imports import import_bundles
 from app.jobs.recordings import run_to_bundle
 from app.storage import repository as repo
@@ -120,4 +121,7 @@ def upload_bundle(
         campaign_id=campaign_id,
         name=name or Path(filename).stem,
     )
-    return UploadOut(campaign=CampaignOut.of(campaign), runs=[RunOut.of(r) for r in runs])
+    return UploadOut(
+        campaign=CampaignOut.of(campaign, stored_headline(session, campaign.id)),
+        runs=[RunOut.of(r) for r in runs],
+    )

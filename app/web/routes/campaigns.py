@@ -38,6 +38,11 @@ CampaignStatusQuery = Annotated[
 router = one_hop_router(prefix="/campaigns", tags=["campaigns"])
 
 
+def _out(session, campaign) -> CampaignOut:
+    """The campaign as JSON with its stored headline D* (the analyses table)."""
+    return CampaignOut.of(campaign, stored_headline(session, campaign.id))
+
+
 @router.post("", response_model=CampaignOut, status_code=status.HTTP_201_CREATED)
 def create_campaign(
     body: CampaignIn, session: SessionDep, jobs: JobsDep, user: CurrentUser, response: Response
@@ -48,7 +53,8 @@ def create_campaign(
     if body.queue:
         campaign = cj.queue_campaign(jobs, campaign.id)
     response.headers["Location"] = f"/api/v1/campaigns/{campaign.id}"
-    return CampaignOut.of(campaign)
+    with jobs.session_factory() as s:  # a fresh read: an immediate queue may have finished it
+        return _out(s, campaign)
 
 
 @router.get("", response_model=PageOut[CampaignOut])
@@ -82,13 +88,13 @@ def list_campaigns(
         session, status=status_, limit=page.limit, offset=page.offset, **search.repo_kwargs()
     )
     return PageOut(
-        items=[CampaignOut.of(c) for c in p.items], total=p.total, limit=p.limit, offset=p.offset
+        items=[_out(session, c) for c in p.items], total=p.total, limit=p.limit, offset=p.offset
     )
 
 
 @router.get("/{campaign_id}", response_model=CampaignOut)
 def get_campaign(campaign_id: int, session: SessionDep, user: CurrentUser) -> CampaignOut:
-    return CampaignOut.of(repo.get_campaign(session, campaign_id))
+    return _out(session, repo.get_campaign(session, campaign_id))
 
 
 @router.get("/{campaign_id}/progress", response_model=ProgressOut)
@@ -252,13 +258,17 @@ def campaign_conditions_csv(campaign_id: int, session: SessionDep, user: Current
 @router.post("/{campaign_id}/queue", response_model=CampaignOut, status_code=202)
 def queue_campaign(campaign_id: int, jobs: JobsDep, user: CurrentUser) -> CampaignOut:
     """Queue a ``created`` campaign as a unit (409 otherwise)."""
-    return CampaignOut.of(cj.queue_campaign(jobs, campaign_id))
+    campaign = cj.queue_campaign(jobs, campaign_id)
+    with jobs.session_factory() as s:
+        return _out(s, campaign)
 
 
 @router.post("/{campaign_id}/cancel", response_model=CampaignOut, status_code=202)
 def cancel_campaign(campaign_id: int, jobs: JobsDep, user: CurrentUser) -> CampaignOut:
     """Cancel queued runs and flag running ones; the campaign ends ``cancelled``."""
-    return CampaignOut.of(cj.cancel_campaign(jobs, campaign_id))
+    campaign = cj.cancel_campaign(jobs, campaign_id)
+    with jobs.session_factory() as s:
+        return _out(s, campaign)
 
 
 @router.post("/{campaign_id}/requeue", response_model=list[RunOut], status_code=202)
@@ -308,7 +318,7 @@ def campaign_allowable_drift(
     bound) as secondary results; 409 while the campaign lacks the points for either."""
     campaign = repo.get_campaign(session, campaign_id)
     runs = cj.latest_attempts(cj.all_runs(session, campaign_id))
-    headline = stored_headline(campaign)
+    headline = stored_headline(session, campaign.id)
     try:
         paper = summaries.allowable_drift(runs, campaign.body_region)
     except ValueError as exc:
@@ -337,5 +347,5 @@ def queue_allowable_drift(
     with jobs.session_factory() as s:
         return {
             "campaign_id": campaign_id,
-            "headline": stored_headline(repo.get_campaign(s, campaign_id)),
+            "headline": stored_headline(s, repo.get_campaign(s, campaign_id).id),
         }
