@@ -7,21 +7,24 @@ lists them with the paper's targets.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from .calibration import INDENTATION_TEST_FORCES_N, DeviceCalibration, LinearFit
-from .geometry import PAPER_POSE_DEG, contact_lever_arm_m, joint1_inertia_kg_m2
 from .physics import (
     UR10_J1_INERTIA_A_S2_PER_RAD,
     UR10_J1_TORQUE_CONSTANT_NM_PER_A,
     surrogate_indentation_m,
 )
+from .robots import Arm, get_arm
 from .units import deg_to_rad
 
-_LEVER_ARM_M = contact_lever_arm_m(PAPER_POSE_DEG)
-_INERTIA_KG_M2 = joint1_inertia_kg_m2(PAPER_POSE_DEG)
+#: The paper's arm (app/core/robots/ur10.py): the defaults below are its J and r at the test pose.
+_PAPER_ARM = get_arm("ur10")
+_LEVER_ARM_M = _PAPER_ARM.lever_arm_m()
+_INERTIA_KG_M2 = _PAPER_ARM.inertia_kg_m2()
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,20 @@ class PlantParams:
                     f"{n_runs} runs"
                 ) from exc
         return PlantParams(**values)
+
+    @classmethod
+    def for_arm(
+        cls, arm: str | Arm, pose_deg: Sequence[float] | None = None, **overrides
+    ) -> PlantParams:
+        """The plant of ``arm`` (a registered name or an :class:`~app.core.robots.Arm`): J and
+        r from its links at ``pose_deg`` (°; its test pose by default), every other parameter
+        the calibrated default or ``overrides``. ``for_arm("ur10")`` is ``PlantParams()``."""
+        a = get_arm(arm) if isinstance(arm, str) else arm
+        geometric = {
+            "inertia_kg_m2": a.inertia_kg_m2(pose_deg),
+            "lever_arm_m": a.lever_arm_m(pose_deg),
+        }
+        return cls(**{**geometric, **overrides})
 
     @classmethod
     def preset(cls, name: str, **overrides) -> PlantParams:
