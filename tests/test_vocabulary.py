@@ -12,9 +12,9 @@ import pytest
 from app.analysis.iso15066 import get_region
 from app.campaigns import RunSpec, run_campaign
 from app.core.params import PlantParams
-from app.jobs.mismatch import CHANNEL_LABELS as MISMATCH_LABELS
 from app.reports import figures
 from app.reports.data import Trace
+from app.services.mismatch_view import CHANNEL_LABELS as MISMATCH_LABELS
 from app.vocabulary import CHANNELS, MISMATCH_CHANNELS, label
 from app.web.pages.common import CHANNEL_LABELS
 

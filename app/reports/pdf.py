@@ -1462,7 +1462,7 @@ _MAX_WINDOWS = 10
 
 
 def _mismatch(pdf: _Doc) -> None:
-    from app.jobs import mismatch as mj
+    from app.services import mismatch_view as mview
 
     d = pdf.data
     m: MismatchInfo | None = d.mismatch
@@ -1487,7 +1487,7 @@ def _mismatch(pdf: _Doc) -> None:
     label, color = _MISMATCH_VERDICTS.get(verdict, (verdict.upper(), INK))
     rows: list[tuple[str, Any]] = [
         ("Verdict", (label, FontFace(emphasis="B", color=color))),
-        ("Meaning", mj.VERDICT_TEXT.get(verdict, DASH)),
+        ("Meaning", mview.VERDICT_TEXT.get(verdict, DASH)),
     ]
     remaining = r.get("unexplained") or []
     if remaining:
@@ -1499,7 +1499,7 @@ def _mismatch(pdf: _Doc) -> None:
         )
     pdf.kv(rows)
 
-    effects = mj.effect_rows(r)
+    effects = mview.effect_rows(r)
     if effects:
         pdf.subsection("Named physics")
         grid_rows = []
@@ -1530,12 +1530,12 @@ def _mismatch(pdf: _Doc) -> None:
         [
             [
                 row["label"],
-                mj.fmt(row["before"], 3, row["unit"]),
-                mj.fmt(row["after"], 3, row["unit"]),
-                mj.fmt(row["noise"], 3, row["unit"]),
+                mview.fmt(row["before"], 3, row["unit"]),
+                mview.fmt(row["after"], 3, row["unit"]),
+                mview.fmt(row["noise"], 3, row["unit"]),
                 num(row["ratio"], 2),
             ]
-            for row in mj.rms_rows(r)
+            for row in mview.rms_rows(r)
         ],
         (0.28, 0.18, 0.18, 0.18, 0.18),
         align=("LEFT", "RIGHT", "RIGHT", "RIGHT", "RIGHT"),

@@ -17,6 +17,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 
 from app.jobs import mismatch as mj
+from app.services import mismatch_view as mview
 from app.storage import repository as repo
 from app.vocabulary import shown, shown_unit
 from app.web.deps import CurrentUser, JobsDep, SessionDep
@@ -72,7 +73,7 @@ def _context(session, scope: str, target_id: int, message: str = "") -> dict[str
 def _result_context(entry: dict[str, Any], api_url: str) -> dict[str, Any]:
     result = entry["result"]
     by_name = result.get("run_ids_by_name") or {}
-    phases, sig_rows = mj.significance_rows(result)
+    phases, sig_rows = mview.significance_rows(result)
     windows = [
         {**w, "run_id": by_name.get(w.get("run"))}
         for w in (result.get("located") or [])[:MAX_WINDOWS]
@@ -94,7 +95,7 @@ def _result_context(entry: dict[str, Any], api_url: str) -> dict[str, Any]:
         "units": {ch: shown_unit(u)[1] for ch, u in units_si.items()},
         "phases": result.get("phases") or {},
         "phase_names": result.get("phase_names") or {},
-        "labels": mj.CHANNEL_LABELS,
+        "labels": mview.CHANNEL_LABELS,
         "located": windows,
     }
     base = result.get("baseline_parameters") or {}
@@ -118,20 +119,20 @@ def _result_context(entry: dict[str, Any], api_url: str) -> dict[str, Any]:
         "result": result,
         "verdict": verdict,
         "verdict_class": VERDICT_CLASSES.get(str(verdict), "muted"),
-        "verdict_text": mj.VERDICT_TEXT.get(str(verdict), ""),
-        "effects": mj.effect_rows(result),
+        "verdict_text": mview.VERDICT_TEXT.get(str(verdict), ""),
+        "effects": mview.effect_rows(result),
         "phases": phases,
         "phase_names": result.get("phase_names") or {},
         "sig_rows": sig_rows,
         "cell_threshold": (result.get("thresholds") or {}).get("cell_z"),
         "windows": windows,
         "n_windows": len(result.get("located") or []),
-        "rms_rows": mj.rms_rows(result),
+        "rms_rows": mview.rms_rows(result),
         "base_rows": base_rows,
         "unexplained": result.get("unexplained") or [],
         "analysed_runs": list(by_name.items()),
         "chart": clean(chart),
-        "fmt": mj.fmt,
+        "fmt": mview.fmt,
     }
 
 
