@@ -618,3 +618,26 @@ def test_every_timestamp_has_an_iso_8601_utc_companion(client: TestClient) -> No
         for key in props:
             if key.endswith("_at"):
                 assert key + "_utc" in props, f"{name}.{key} has no ISO 8601 companion"
+
+
+def test_plotly_is_sent_gzip_with_an_etag(client: TestClient) -> None:
+    """plotly.min.js (≈ 4.8 MB) goes compressed to a browser that accepts gzip, plain to one
+    that does not, and a revalidation with its ETag is a 304 without a body."""
+    import gzip
+    from importlib.resources import files
+
+    raw = (files("plotly") / "package_data" / "plotly.min.js").read_bytes()
+    stream = client.stream  # the raw bytes on the wire, not httpx's decoded ones
+    with stream("GET", "/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip"}) as r:
+        wire = b"".join(r.iter_raw())
+        headers = r.headers
+    assert headers["content-encoding"] == "gzip" and headers["vary"] == "Accept-Encoding"
+    assert gzip.decompress(wire) == raw and len(wire) < 0.4 * len(raw)
+    with stream("GET", "/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"}) as r:
+        plain = b"".join(r.iter_raw())
+        assert "content-encoding" not in r.headers
+    assert plain == raw
+    refused = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip;q=0"})
+    assert "content-encoding" not in refused.headers
+    again = client.get("/vendor/plotly.min.js", headers={"If-None-Match": headers["etag"]})
+    assert again.status_code == 304 and again.content == b""
