@@ -76,3 +76,30 @@ def test_no_two_currents_share_a_name_and_none_is_raw():
     assert MISMATCH_CHANNELS["current"] == label("robot.actual_current_0")
     with pytest.raises(KeyError, match="no vocabulary entry for channel 'x'"):
         label("x")
+
+
+def test_the_api_speaks_the_same_words(web_client) -> None:
+    """The series listing names each channel with the vocabulary's label and meaning, and the
+    OpenAPI describes the ``channel`` parameter with every channel's words and SI unit."""
+    from tests.auth_helpers import sign_in
+
+    sign_in(web_client)
+    body = {"name": "v", "preset": "custom", "speeds_deg_s": [8.0], "drifts_ma_s": [0.0],
+            "repetitions": 1, "hold_s": 1.0}  # fmt: skip
+    cid = web_client.post("/api/v1/campaigns", json=body).json()["id"]
+    rid = web_client.get(f"/api/v1/campaigns/{cid}/runs").json()["items"][0]["id"]
+    listed = {s["channel"]: s for s in web_client.get(f"/api/v1/runs/{rid}/series").json()}
+    assert {"derived.force_n", "controller.current_meas_a"} <= set(listed)
+    for name, s in listed.items():
+        words = CHANNELS.get(name)
+        assert (s["label"], s["meaning"]) == (
+            (words.label, words.meaning) if words else (None, None)
+        )
+    doc = web_client.get("/openapi.json").json()
+    param = next(
+        p
+        for p in doc["paths"]["/api/v1/runs/{run_id}/series/{channel}"]["get"]["parameters"]
+        if p["name"] == "channel"
+    )
+    for name, c in CHANNELS.items():
+        assert f"`{name}` — {c.label} ({c.unit_si})" in param["description"]

@@ -6,11 +6,12 @@ import math
 from dataclasses import asdict
 from typing import Any, Generic, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.analysis.validity import verdict_view
 from app.jobs.campaigns import CampaignRequest, TrainingOptions
 from app.storage.records import Calibration, Campaign, Device, Run, SeriesInfo, VelocityModel
+from app.vocabulary import CHANNELS
 from app.web.timestamps import CreatedUtc, LifecycleUtc, UpdatedUtc
 
 T = TypeVar("T")
@@ -352,6 +353,18 @@ class SeriesInfoOut(BaseModel):
     time_codec: str | None
     stored_bytes: int
     derived: bool = False
+    label: str | None = Field(
+        default=None,
+        description="the channel's name on every human surface (app/vocabulary.py); null: "
+        "a channel the vocabulary does not name",
+    )
+    meaning: str | None = Field(default=None, description="what the channel is, one sentence")
+
+    @model_validator(mode="after")
+    def _words(self) -> SeriesInfoOut:
+        words = CHANNELS.get(self.channel)
+        self.label, self.meaning = (None, None) if words is None else (words.label, words.meaning)
+        return self
 
     @classmethod
     def of(cls, s: SeriesInfo) -> SeriesInfoOut:

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from typing import Annotated
 
 import numpy as np
-from fastapi import Query
+from fastapi import Path, Query
 from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session
 
@@ -15,12 +15,20 @@ from app.services.downsample import downsample
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError
 from app.storage.records import Run
+from app.vocabulary import CHANNELS
 from app.web.deps import CurrentUser, SessionDep
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router
 from app.web.schemas import SeriesInfoOut, SeriesOut
 
 router = one_hop_router(prefix="/runs/{run_id}/series", tags=["series"])
+
+#: The ``channel`` path parameter's description: every named channel with its words and SI unit
+#: (app/vocabulary.py, the same words as the pages and the PDF).
+CHANNEL_DOC = "a stored or derived channel: " + "; ".join(
+    f"`{name}` — {c.label} ({c.unit_si}): {c.meaning}" for name, c in CHANNELS.items()
+)
+ChannelPath = Annotated[str, Path(description=CHANNEL_DOC)]
 
 #: Largest point budget a client may ask for.
 MAX_POINTS_LIMIT = 100_000
@@ -42,15 +50,17 @@ def load_channel(session: Session, run: Run, channel: str) -> tuple[np.ndarray, 
 
 @router.get("", response_model=list[SeriesInfoOut])
 def list_channels(run_id: int, session: SessionDep, user: CurrentUser) -> list[SeriesInfoOut]:
-    """Stored channels (with SHA-256) plus the derived force/deformation channels."""
+    """Stored channels (with SHA-256) plus the derived force/deformation channels, each with
+    its ``label`` and ``meaning`` from the vocabulary the pages and the PDF use."""
     run = repo.get_run(session, run_id)
     infos = [SeriesInfoOut.of(s) for s in repo.list_series(session, run_id)]
     raw = next((s for s in infos if s.channel == recordings.SENSOR_RAW), None)
     if raw is not None and run.conditions.get("calibration"):
         for name, units in recordings.DERIVED_CHANNELS.items():
             infos.append(
-                raw.model_copy(
-                    update={
+                SeriesInfoOut.model_validate(
+                    raw.model_dump()
+                    | {
                         "channel": name,
                         "units": units,
                         "dtype": "float64",
@@ -73,7 +83,7 @@ def _csv_rows(t: np.ndarray, v: np.ndarray, header: str) -> Iterator[str]:
 
 
 @router.get("/{channel}.csv", response_class=StreamingResponse)
-def channel_csv(run_id: int, channel: str, session: SessionDep, user: CurrentUser):
+def channel_csv(run_id: int, channel: ChannelPath, session: SessionDep, user: CurrentUser):
     """Every sample of a channel as CSV: ``t_s,<channel> [units]``."""
     run = repo.get_run(session, run_id)
     t, v, units = load_channel(session, run, channel)
@@ -88,7 +98,7 @@ def channel_csv(run_id: int, channel: str, session: SessionDep, user: CurrentUse
 @router.get("/{channel}", response_model=SeriesOut)
 def channel_json(
     run_id: int,
-    channel: str,
+    channel: ChannelPath,
     session: SessionDep,
     user: CurrentUser,
     max_points: Annotated[int, Query(ge=2, le=MAX_POINTS_LIMIT)] = 2000,
