@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 from app.jobs import campaigns as campaign_jobs
 from app.jobs import mismatch as mismatch_jobs
+from app.jobs import report as report_jobs
 from app.jobs.headline import MC_RUNS
 from app.jobs.system import JobSystem
 from app.storage import analyses as analyses_store
@@ -82,6 +83,7 @@ LOST_TASK_MESSAGE = (
 ANALYSIS_TASKS = {
     campaign_jobs.HEADLINE_KEY: "driftguard.allowable_drift",
     campaign_jobs.BREACH_KEY: "driftguard.breach_search",
+    report_jobs.KEY: "driftguard.campaign_report",
 }
 
 
@@ -156,6 +158,8 @@ def _requeue_lost_analyses(system: JobSystem) -> list[tuple[int, str]]:
     for cid, key in lost:
         if key == campaign_jobs.HEADLINE_KEY:
             system.enqueue_allowable_drift(cid, n_runs=system.headline_mc_runs or MC_RUNS)
+        elif key == report_jobs.KEY:
+            system.enqueue_campaign_report(cid)  # render takes a queued or running row
         else:
             system.enqueue_breach_search(cid)
     return lost

@@ -13,6 +13,7 @@ task                       does
 ``mismatch_campaign(cid)`` :func:`app.jobs.mismatch.analyse_campaign` (sim-vs-real mismatch)
 ``mismatch_run(rid)``      :func:`app.jobs.mismatch.analyse_run`
 ``allowable_drift(cid)``   :func:`app.jobs.headline.compute_and_store` (D* per mode, at done)
+``campaign_report(cid)``  :func:`app.jobs.report.render` (the campaign PDF, for the page)
 =========================  ===================================================================
 
 Use :meth:`JobSystem.enqueue_runs` etc. rather than the task handles.
@@ -50,6 +51,7 @@ class _Tasks:
     mismatch_run: Any = None
     allowable_drift: Any = None
     breach_search: Any = None
+    campaign_report: Any = None
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,10 @@ class JobSystem:
         """Queue the twin breach search of a campaign's allowable-drift page."""
         self._tasks.breach_search(int(campaign_id))
 
+    def enqueue_campaign_report(self, campaign_id: int) -> None:
+        """Queue the campaign's PDF report (its analyses row must be queued)."""
+        self._tasks.campaign_report(int(campaign_id))
+
     def enqueue_mismatch_run(self, run_id: int) -> None:
         """Queue the sim-vs-real mismatch analysis of one run (its entry must be queued)."""
         self._tasks.mismatch_run(int(run_id))
@@ -116,7 +122,7 @@ def make_job_system(
     headline_mc_runs: int = 2000,
 ) -> JobSystem:
     """Register the tasks on ``huey`` and return the :class:`JobSystem` (call once per huey)."""
-    from app.jobs import breach, headline, mismatch, runner, training
+    from app.jobs import breach, headline, mismatch, report, runner, training
 
     system = JobSystem(
         huey=huey,
@@ -166,6 +172,11 @@ def make_job_system(
     def breach_search(campaign_id: int) -> None:
         breach.compute_and_store(system, campaign_id)
 
+    @huey.task(name="driftguard.campaign_report", retries=0)
+    def campaign_report(campaign_id: int) -> None:
+        report.render(system, campaign_id)
+
     tasks.mismatch_run = mismatch_run
     tasks.breach_search = breach_search
+    tasks.campaign_report = campaign_report
     return system

@@ -27,7 +27,7 @@ from app.storage.models import (
 from app.storage.records import Analysis
 from app.storage.repository import _get_row, _write
 
-__all__ = ["get", "pack_overlay", "put", "unfinished", "unpack_overlay"]
+__all__ = ["artefact", "get", "pack_overlay", "put", "unfinished", "unpack_overlay"]
 
 _UNSET: Any = object()
 
@@ -95,6 +95,7 @@ def put(
     parameters: Mapping[str, Any] | None = _UNSET,
     result: Mapping[str, Any] | None = _UNSET,
     overlay: Any = _UNSET,
+    artefact: bytes | None = _UNSET,
     error: str | None = _UNSET,
     queued_at: float | None = _UNSET,
     started_at: float | None = _UNSET,
@@ -126,6 +127,8 @@ def put(
             row.result = None if result is None else dict(result)
         if overlay is not _UNSET:
             row.overlay = pack_overlay(overlay)
+        if artefact is not _UNSET:
+            row.artefact = artefact
         if error is not _UNSET:
             row.error = error
         for name, value in (
@@ -139,6 +142,13 @@ def put(
         return _record(row)
 
     return _write(session, work)
+
+
+def artefact(session: Session, kind: str, subject_kind: str, subject_id: int) -> bytes | None:
+    """The stored binary output of the ``kind`` analysis of a campaign/run (``None``: none)."""
+    _check(subject_kind)
+    row = _row(session, kind, subject_kind, int(subject_id))
+    return None if row is None else row.artefact
 
 
 def unfinished(session: Session, kinds: Sequence[str] | None = None) -> list[Analysis]:

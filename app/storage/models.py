@@ -316,6 +316,9 @@ class AnalysisRow(Base):
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     #: zlib-compressed JSON of the analysis's overlay data (large; read only by the pages/PDF).
     overlay: Mapped[bytes | None] = mapped_column(LargeBinary)
+    #: The analysis's binary output as it is served (a campaign report's PDF); loaded only on
+    #: request (:func:`app.storage.analyses.artefact`).
+    artefact: Mapped[bytes | None] = mapped_column(LargeBinary, deferred=True)
     error: Mapped[str | None] = mapped_column(Text)
     queued_at: Mapped[float] = mapped_column(Double, default=_now_s)
     started_at: Mapped[float | None] = mapped_column(Double)

@@ -9,7 +9,8 @@ Create Date: 2026-12-23
 
 Neither key is part of a seal (campaign seals cover the identity and the runs' seals, run seals
 leave the post-run ``mismatch`` key out), so moving them changes no seal. A headline or
-breach state is stored as status + error + the rest of its keys as the result JSON.
+breach state is stored as status + error + the rest of its keys as the result JSON. The
+``artefact`` column holds a job's binary output (a campaign report's PDF).
 """
 import json
 import zlib
@@ -68,6 +69,7 @@ def upgrade() -> None:
     sa.Column('parameters', sa.JSON(), nullable=False),
     sa.Column('result', sa.JSON(), nullable=True),
     sa.Column('overlay', sa.LargeBinary(), nullable=True),
+    sa.Column('artefact', sa.LargeBinary(), nullable=True),
     sa.Column('error', sa.Text(), nullable=True),
     sa.Column('queued_at', sa.Double(), nullable=False),
     sa.Column('started_at', sa.Double(), nullable=True),

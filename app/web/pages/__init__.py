@@ -21,11 +21,12 @@ def pages_router() -> APIRouter:
         mismatch,
         models,
         notes,
+        reports,
         runs,
     )
 
     router = APIRouter(include_in_schema=False)
-    for module in (account, campaigns, runs, models, devices, mismatch, notes, compare):
+    for module in (account, campaigns, runs, models, devices, mismatch, notes, compare, reports):
         router.include_router(module.router)
     return router
 

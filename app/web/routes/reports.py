@@ -7,11 +7,13 @@ of :mod:`app.services.summaries`); the renderer is pure. An unknown id answers 4
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Query
 from fastapi.responses import Response
+from pydantic import Field
 
+from app.jobs import report as report_jobs
 from app.reports import campaign_report_pdf, run_report_pdf
 from app.services.compare import (
     ALIGNMENTS,
@@ -20,9 +22,11 @@ from app.services.compare import (
     check_alignment,
     parse_run_ids,
 )
-from app.web.deps import CurrentUser, SessionDep
+from app.web.deps import CurrentUser, JobsDep, SessionDep
+from app.web.openapi_problems import NAMES_RECORDS
 from app.web.problems import ApiProblem
 from app.web.routing import one_hop_router
+from app.web.timestamps import LifecycleUtc
 
 router = one_hop_router(tags=["reports"])
 
@@ -41,32 +45,25 @@ def _pdf_response(document_id: str, pdf: bytes) -> Response:
     )
 
 
-@router.get("/campaigns/{campaign_id}/report.pdf", response_class=Response, responses=_PDF)
-def campaign_report(
-    campaign_id: int,
-    session: SessionDep,
-    user: CurrentUser,
-    compare_with: Annotated[
-        int | None,
-        Query(ge=1, description="also compare this campaign against that one (a section)"),
-    ] = None,
-    overlay_runs: Annotated[
-        str | None,
-        Query(
-            max_length=200,
-            description=f"also overlay these runs (comma-separated ids, 1–{MAX_OVERLAY_RUNS}, "
-            "of any campaigns; a section)",
-        ),
-    ] = None,
-    overlay_align: Annotated[
-        str, Query(description=f"time zero of overlaid runs: one of {', '.join(ALIGNMENTS)}")
-    ] = "contact",
-) -> Response:
-    """ISO/TS 15066 compliance report of a campaign (PDF): system under test, device and
-    calibration, limits, protocol, results with verdicts and margins, Fig. 9/10-style vector
-    plots, allowable drift, velocity-net model card, SHA-256 of every series, sign-off; with
-    ``compare_with`` also this campaign against that one, condition by condition; with
-    ``overlay_runs`` those runs overlaid on one figure (as ``/compare/runs``)."""
+CompareWith = Annotated[
+    int | None,
+    Query(ge=1, description="also compare this campaign against that one (a section)"),
+]
+OverlayRuns = Annotated[
+    str | None,
+    Query(
+        max_length=200,
+        description=f"also overlay these runs (comma-separated ids, 1–{MAX_OVERLAY_RUNS}, "
+        "of any campaigns; a section)",
+    ),
+]
+OverlayAlign = Annotated[
+    str, Query(description=f"time zero of overlaid runs: one of {', '.join(ALIGNMENTS)}")
+]
+
+
+def _overlay_ids(overlay_runs: str | None, overlay_align: str) -> list[int] | None:
+    """The overlay run ids (or None), 422 naming the parameter that cannot be followed."""
     try:
         ids = None if overlay_runs is None else parse_run_ids(overlay_runs, "query.overlay_runs")
         check_alignment(overlay_align, "query.overlay_align")
@@ -74,6 +71,25 @@ def campaign_report(
         raise ApiProblem(
             422, "validation-error", "Invalid request", str(exc), field=exc.field
         ) from None
+    return ids
+
+
+@router.get("/campaigns/{campaign_id}/report.pdf", response_class=Response, responses=_PDF)
+def campaign_report(
+    campaign_id: int,
+    session: SessionDep,
+    user: CurrentUser,
+    compare_with: CompareWith = None,
+    overlay_runs: OverlayRuns = None,
+    overlay_align: OverlayAlign = "contact",
+) -> Response:
+    """ISO/TS 15066 compliance report of a campaign (PDF): system under test, device and
+    calibration, limits, protocol, results with verdicts and margins, Fig. 9/10-style vector
+    plots, allowable drift, velocity-net model card, SHA-256 of every series, sign-off; with
+    ``compare_with`` also this campaign against that one, condition by condition; with
+    ``overlay_runs`` those runs overlaid on one figure (as ``/compare/runs``). Rendered at
+    once; ``POST …/report`` makes the same report as a background job."""
+    ids = _overlay_ids(overlay_runs, overlay_align)
     data, pdf = campaign_report_pdf(
         session,
         campaign_id,
@@ -82,6 +98,98 @@ def campaign_report(
         overlay_align=overlay_align,
     )
     return _pdf_response(data.document_id, pdf)
+
+
+class ReportJobOut(LifecycleUtc):
+    """The campaign report job: ``status`` (``not computed`` | queued | running | done |
+    failed), what it was asked with, times (Unix s, ``*_utc`` ISO 8601), ``error``,
+    ``result`` (``document_id``, ``sha256``, ``size_bytes``, ``generated_at``) and, once done,
+    ``download_url`` of the stored PDF."""
+
+    campaign_id: int
+    status: str
+    status_url: str
+    download_url: str | None = None
+    parameters: dict[str, Any] = Field(default_factory=dict)
+    queued_at: float | None = None
+    started_at: float | None = None
+    finished_at: float | None = None
+    error: str | None = None
+    result: dict[str, Any] | None = None
+
+
+def _job_out(campaign_id: int, state: dict[str, Any]) -> ReportJobOut:
+    base = f"/api/v1/campaigns/{campaign_id}/report"
+    return ReportJobOut(
+        campaign_id=campaign_id,
+        status_url=base,
+        download_url=f"{base}/latest.pdf" if state["status"] == "done" else None,
+        **{k: v for k, v in state.items() if k in ReportJobOut.model_fields},
+    )
+
+
+@router.post(
+    "/campaigns/{campaign_id}/report",
+    status_code=202,
+    response_model=ReportJobOut,
+    openapi_extra={NAMES_RECORDS: True},
+)
+def queue_campaign_report(
+    campaign_id: int,
+    response: Response,
+    jobs: JobsDep,
+    user: CurrentUser,
+    compare_with: CompareWith = None,
+    overlay_runs: OverlayRuns = None,
+    overlay_align: OverlayAlign = "contact",
+) -> ReportJobOut:
+    """Queue the campaign's PDF report (the same as ``GET …/report.pdf`` with the same
+    parameters) as a background job; poll ``status_url``, then fetch ``download_url``. 409
+    while one is queued or running."""
+    ids = _overlay_ids(overlay_runs, overlay_align)
+    try:
+        state = report_jobs.queue(
+            jobs,
+            campaign_id,
+            compare_with=compare_with,
+            overlay_runs=ids,
+            overlay_align=overlay_align,
+        )
+    except report_jobs.ReportBusyError as exc:
+        raise ApiProblem(409, "report-in-progress", "Report already queued", str(exc)) from None
+    response.headers["Location"] = f"/api/v1/campaigns/{campaign_id}/report"
+    return _job_out(campaign_id, state)
+
+
+@router.get(
+    "/campaigns/{campaign_id}/report",
+    response_model=ReportJobOut,
+    openapi_extra={NAMES_RECORDS: True},
+)
+def campaign_report_job(campaign_id: int, session: SessionDep, user: CurrentUser) -> ReportJobOut:
+    """The campaign's report job (``status`` ``not computed`` when none was asked for)."""
+    return _job_out(campaign_id, report_jobs.status(session, campaign_id))
+
+
+@router.get(
+    "/campaigns/{campaign_id}/report/latest.pdf",
+    response_class=Response,
+    responses=_PDF,
+    openapi_extra={NAMES_RECORDS: True},
+)
+def campaign_report_latest(campaign_id: int, session: SessionDep, user: CurrentUser) -> Response:
+    """The PDF the campaign's last report job stored (404 while none is done)."""
+    stored = report_jobs.stored_pdf(session, campaign_id)
+    if stored is None:
+        raise ApiProblem(
+            404,
+            "no-report",
+            "No stored report",
+            f"campaign {campaign_id}: no report job is done; POST "
+            f"/api/v1/campaigns/{campaign_id}/report to make one",
+        )
+    result, pdf = stored
+    return _pdf_response(str(result["document_id"]), pdf)
 
 
 @router.get("/runs/{run_id}/report.pdf", response_class=Response, responses=_PDF)
