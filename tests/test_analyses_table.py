@@ -76,6 +76,11 @@ def test_a_bad_status_is_refused_by_the_database(factory) -> None:
         a = analyses.get(s, "mismatch", "campaign", cid)
         assert (a.status, a.result, a.overlay) == ("done", {"a": 1}, [1])
         assert s.execute(text("SELECT count(*) FROM analyses")).scalar() == 1
+        # deleting the subject deletes its analyses (no foreign key: an id may be reused)
+        rid = repo.list_runs(s, campaign_id=cid).items[0].id
+        analyses.put(s, "mismatch", "run", rid, status="queued")
+        repo.delete_campaign(s, cid)
+        assert s.execute(text("SELECT count(*) FROM analyses")).scalar() == 0
 
 
 def test_the_migration_moves_stored_entries_in_and_back_out(tmp_path: Path) -> None:
@@ -145,14 +150,16 @@ def test_a_mismatch_analysis_whose_task_was_lost_is_queued_again(factory) -> Non
             rid,
             status="running",
             parameters={"run_ids": [rid]},
-            queued_at=time.time(),
-            started_at=time.time(),
+            queued_at=time.time() - 3600.0,
+            started_at=time.time() - 3600.0,
         )
+    before = time.time()
     recovery = recover_orphaned_runs(system)
     assert recovery.requeued_mismatch == (("run", rid),)
     with factory() as s:
         entry = mj.run_analysis(s, rid)
     assert entry["status"] == "queued" and entry["started_at"] is None
+    assert entry["queued_at"] >= before  # queued again now, not an hour ago
     assert entry["run_ids"] == [rid]
     assert [t.name for t in huey.pending()] == ["driftguard.mismatch_run"]
     assert recover_orphaned_runs(system).requeued_mismatch == ()  # carried now

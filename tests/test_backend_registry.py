@@ -189,6 +189,28 @@ def test_a_toy_seven_joint_arm_registers_without_editing_a_module(toy) -> None:
     assert report.n_joints == N and "7 joints" in report.check("state_stream").detail
 
 
+def test_a_rating_needs_a_range_and_a_joint_count_mismatch_is_named() -> None:
+    with pytest.raises(ValueError, match="needs joint_range_rad"):
+        BackendSpec("r", "robot", "r", n_joints=N, rated_speed_deg_s=(90.0,) * N)
+
+    @dataclass(frozen=True)
+    class SixByDefault:  # a config class whose default limits forget the seventh joint
+        cycle_s: float = 0.004
+        limits: RobotLimits = field(default_factory=RobotLimits)
+
+    spec = BackendSpec(
+        "toy7r", "robot", "rated toy", config_cls=SixByDefault, executor="cell",
+        pairs_with=frozenset({"toy-counts"}), n_joints=N, model="Toy7",
+        rated_speed_deg_s=(90.0,) * N, joint_range_rad=6.0,
+    )  # fmt: skip
+    registry.register(spec)
+    try:
+        with pytest.raises(DeviceConfigError, match="6 joints, but a Toy7 has 7"):
+            robot_device("toy7r", {})
+    finally:
+        registry.unregister("robot", "toy7r")
+
+
 def test_the_device_api_validates_a_registered_arm(toy, web_client) -> None:
     sign_in(web_client)
     window = [[-1.0, 1.0]] * N

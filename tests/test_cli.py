@@ -103,6 +103,16 @@ def test_devices_check_a_stored_fake_cell_and_refuse_the_twin(tmp_path, monkeypa
     assert [c["name"] for c in report["checks"]][-1] == "motion"
     text = runner.invoke(app, ["devices", "check", str(fake.id)])
     assert text.exit_code == 0 and "PASS  sensor_stream" in text.output, text.output
+    # a cell whose lock a worker holds (a run on it) is not touched
+    from app.jobs.queue import make_huey
+
+    lock = make_huey(get_settings()).lock_task(f"cell:robot-{fake.id}")
+    lock.acquire()
+    try:
+        busy = runner.invoke(app, ["devices", "check", str(fake.id)])
+    finally:
+        lock.release()
+    assert busy.exit_code == 2 and "cell busy" in busy.output, busy.output
     r = runner.invoke(app, ["devices", "check", str(twin.id)])
     assert r.exit_code == 2 and "does not run through the executor" in r.output
     r = runner.invoke(app, ["devices", "check", "999"])

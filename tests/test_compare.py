@@ -269,6 +269,7 @@ def test_the_campaign_report_prints_overlaid_runs_when_asked(web_client):
     assert "channels" not in blob["overlay"]["runs"][0]
     for params, field in (
         ({"overlay_runs": "3,x"}, "query.overlay_runs"),
+        ({"overlay_runs": f"{chosen[0]},99999"}, "query.overlay_runs"),  # no such run
         ({"overlay_runs": q, "overlay_align": "middle"}, "query.overlay_align"),
     ):
         bad = client.get(f"/api/v1/campaigns/{ids[0]}/report.pdf", params=params)

@@ -55,6 +55,8 @@ def test_the_report_job_over_the_api(web_client) -> None:
     assert bad.status_code == 422 and "query.overlay_align" in bad.json()["detail"]
     assert client.get(f"/api/v1/campaigns/{cid}/report").json()["status"] == "done"
     assert client.post("/api/v1/campaigns/999/report").status_code == 404
+    unknown = client.post(f"/api/v1/campaigns/{cid}/report", params={"overlay_runs": "99999"})
+    assert unknown.status_code == 422 and "query.overlay_runs" in unknown.json()["detail"]
     assert (
         client.post(f"/api/v1/campaigns/{cid}/report", params={"compare_with": 999}).status_code
         == 404

@@ -641,3 +641,12 @@ def test_plotly_is_sent_gzip_with_an_etag(client: TestClient) -> None:
     assert "content-encoding" not in refused.headers
     again = client.get("/vendor/plotly.min.js", headers={"If-None-Match": headers["etag"]})
     assert again.status_code == 304 and again.content == b""
+    # one validator per coding; odd headers never fail the request
+    plain_tag = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "br"})
+    assert plain_tag.headers["etag"] != headers["etag"]
+    for header, zipped in (("gzip;q=abc", False), ("*;q=1, gzip;q=0", False), ("*", True),
+                           ("br, gzip;q=0.5", True)):  # fmt: skip
+        got = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": header})
+        assert got.status_code == 200 and ("content-encoding" in got.headers) == zipped, header
+    star = client.get("/vendor/plotly.min.js", headers={"If-None-Match": "*"})
+    assert star.status_code == 304

@@ -13,7 +13,8 @@ that a lab runs the same checks against its real cell before a campaign
 - ``sensor_stream``: the sensor delivers int64 counts inside the FDC2214's 28-bit range with
   increasing times, at about its stated rate, and is not stalled;
 - ``motion`` (only when asked, ``move_rad_s``): joint 1 follows a slow speed command for
-  ``move_s`` and ``stopj`` halts it within 10 cycles. It moves the arm: on a real cell, clear
+  ``move_s`` and ``stopj`` at the cell's fault deceleration halts it (|q̇| ≤ 1e-3 rad/s) within
+  its braking time plus 10 cycles. It moves the arm: on a real cell, clear
   the workspace first. Any failure, exception or interrupt stops the arm.
 
 Pure of storage and HTTP: give it an open robot and sensor (:func:`app.devices.cell.open_cell`,
@@ -195,7 +196,13 @@ def _sensor_stream(robot: Robot, sensor: ForceSensor, cycles: int) -> tuple[Chec
     ), rate
 
 
-def _motion(robot: Robot, speed_rad_s: float, move_s: float) -> Check:
+#: |q̇| (rad/s) a halted joint may still report (encoder quantisation, the filter of a real arm).
+HALTED_RAD_S = 1e-3
+#: Cycles of margin after the ideal braking time before the stop must be complete.
+STOP_MARGIN_CYCLES = 10
+
+
+def _motion(robot: Robot, speed_rad_s: float, move_s: float, decel_rad_s2: float) -> Check:
     cmd = np.zeros(robot.n_joints)
     cmd[0] = speed_rad_s
     q_start = _read(robot).q_rad[0]
@@ -207,10 +214,11 @@ def _motion(robot: Robot, speed_rad_s: float, move_s: float) -> Check:
             if robot.check_state(state) is not None:
                 return Check("motion", False, f"fault while moving: {robot.check_state(state)}")
     finally:
-        robot.stop(STOP_DECEL_RAD_S2)
+        robot.stop(decel_rad_s2)
     assert state is not None
     moved = float(state.q_rad[0] - q_start)
-    halted = [abs(float(_read(robot).qd_rad_s[0])) for _ in range(10)]
+    n_stop = math.ceil(abs(speed_rad_s) / decel_rad_s2 / robot.cycle_s) + STOP_MARGIN_CYCLES
+    halted = [abs(float(_read(robot).qd_rad_s[0])) for _ in range(n_stop)]
     if not moved * np.sign(speed_rad_s) > 0:
         return Check(
             "motion", False, f"joint 1 did not follow the command (moved {moved:+.5f} rad)"
@@ -221,8 +229,12 @@ def _motion(robot: Robot, speed_rad_s: float, move_s: float) -> Check:
             False,
             f"joint 1 at {state.qd_rad_s[0]:.4f} rad/s against the commanded {speed_rad_s:.4f}",
         )
-    if halted[-1] != 0.0:
-        return Check("motion", False, f"still {halted[-1]:.5f} rad/s 10 cycles after stopj")
+    if halted[-1] > HALTED_RAD_S:
+        return Check(
+            "motion",
+            False,
+            f"still {halted[-1]:.5f} rad/s {n_stop} cycles after stopj at {decel_rad_s2:g} rad/s²",
+        )
     return Check(
         "motion",
         True,
@@ -238,9 +250,11 @@ def check_cell(
     sensor_cycles: int = 30,
     move_rad_s: float | None = None,
     move_s: float = 0.4,
+    stop_decel_rad_s2: float = STOP_DECEL_RAD_S2,
 ) -> CellReport:
     """Run the checks on an open cell (see the module doc); ``move_rad_s``: also the motion
-    check at that joint-1 speed (rad/s; e.g. ``np.deg2rad(4)``), else the arm is not moved.
+    check at that joint-1 speed (rad/s; e.g. ``np.deg2rad(4)``), stopped at
+    ``stop_decel_rad_s2``, else the arm is not moved.
     A check that raises a :class:`DeviceError` fails with its message; the arm is stopped
     whenever anything goes wrong."""
     checks: list[Check] = []
@@ -263,11 +277,13 @@ def check_cell(
                 checks.append(Check("motion", False, "not tried: an earlier check failed"))
             else:
                 try:
-                    checks.append(_motion(robot, float(move_rad_s), move_s))
+                    checks.append(
+                        _motion(robot, float(move_rad_s), move_s, float(stop_decel_rad_s2))
+                    )
                 except DeviceError as exc:
                     checks.append(Check("motion", False, f"{type(exc).__name__}: {exc}"))
     except BaseException:
-        robot.stop(STOP_DECEL_RAD_S2)
+        robot.stop(stop_decel_rad_s2)
         raise
     return CellReport(
         checks=tuple(checks),

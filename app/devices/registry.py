@@ -86,6 +86,8 @@ class BackendSpec:
             raise ValueError(f"backend {self.name!r}: n_joints must be positive")
         if self.rated_speed_deg_s is not None and len(self.rated_speed_deg_s) != self.n_joints:
             raise ValueError(f"backend {self.name!r}: rated_speed_deg_s needs n_joints values")
+        if self.rated_speed_deg_s is not None and self.joint_range_rad is None:
+            raise ValueError(f"backend {self.name!r}: a rating needs joint_range_rad too")
 
     @property
     def driven(self) -> bool:

@@ -112,13 +112,18 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
         assert spec.config_cls is not None  # driven
         check_keys(cfg, fields_of(spec.config_cls), f"{backend} device config")
         typed = validate(spec.config_cls, cfg, backend)
+    if typed.limits.n_joints != spec.n_joints:
+        raise DeviceConfigError(
+            f"{backend} device config.limits: {typed.limits.n_joints} joints, but a "
+            f"{spec.arm or spec.model or backend} has {spec.n_joints}"
+        )
     if spec.rated_speed_deg_s is not None:
         check_rated_limits(
             backend,
             typed.limits,
             real=spec.hardware,
             rated_speed_deg_s=spec.rated_speed_deg_s,
-            joint_range_rad=spec.joint_range_rad or UR_JOINT_RANGE_RAD,
+            joint_range_rad=float(spec.joint_range_rad or UR_JOINT_RANGE_RAD),
             model=spec.arm or spec.model or backend,
         )
     elif spec.hardware and typed.limits.q_window_rad is None:
@@ -126,11 +131,6 @@ def robot_device(backend: str, config: Mapping[str, Any] | None) -> RobotDevice:
             f"{backend} device config.limits.q_window_rad: required on a real robot — "
             f"{spec.n_joints} (low, high) pairs in rad; the executor stops the arm when it "
             "leaves them"
-        )
-    if typed.limits.n_joints != spec.n_joints:
-        raise DeviceConfigError(
-            f"{backend} device config.limits: {typed.limits.n_joints} joints, but a "
-            f"{spec.arm or spec.model or backend} has {spec.n_joints}"
         )
     return RobotDevice(backend, typed, options.model_dump(exclude_unset=True))
 

@@ -6,7 +6,7 @@ as the state dicts their jobs and pages use::
 
 The status is the row's (CHECK-constrained) status, ``error`` its error column, everything else
 its result JSON; a campaign with no row reads ``{"status": "not computed"}``. The row's times
-are set on each transition (queued, started, finished). Until migration 0005 these states lived
+are set on each transition (queued, started, finished). Until migration 0004 these states lived
 in ``campaign.config[kind]``.
 """
 

@@ -28,6 +28,7 @@ database: ``driftguard serve`` (its embedded worker is the only one) does by def
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 
 from app.jobs import campaigns as campaign_jobs
@@ -135,7 +136,13 @@ def _requeue_lost_mismatch(system: JobSystem) -> list[tuple[str, int]]:
                 continue
             if a.status == "running":
                 analyses_store.put(
-                    s, a.kind, a.subject_kind, a.subject_id, status="queued", started_at=None
+                    s,
+                    a.kind,
+                    a.subject_kind,
+                    a.subject_id,
+                    status="queued",
+                    queued_at=time.time(),  # queued again now: its staleness counts from here
+                    started_at=None,
                 )
             lost.append(key)
     for subject_kind, subject_id in lost:

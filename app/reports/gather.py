@@ -58,7 +58,7 @@ from app.reports.data import (
     Trace,
 )
 from app.services import summaries
-from app.services.compare import campaign_comparison, run_overlay
+from app.services.compare import OverlayError, campaign_comparison, run_overlay
 from app.storage import repository as repo
 from app.storage.errors import NotFoundError, StorageError
 from app.storage.records import Campaign, Device, Run
@@ -664,11 +664,14 @@ def campaign_report_data(
     comparison = (
         None if compare_with is None else campaign_comparison(session, compare_with, campaign_id)
     )
-    overlay = (
-        None
-        if overlay_runs is None
-        else run_overlay(session, overlay_runs, overlay_align, max_points=OVERLAY_PRINT_POINTS)
-    )
+    try:
+        overlay = (
+            None
+            if overlay_runs is None
+            else run_overlay(session, overlay_runs, overlay_align, max_points=OVERLAY_PRINT_POINTS)
+        )
+    except NotFoundError as exc:  # a run named in the request, not the report's subject
+        raise OverlayError("query.overlay_runs", str(exc)) from None
     headline = _stored_or_none(headline_stored(session, campaign_id))
     every = cj.all_runs(session, campaign_id)
     runs = cj.latest_attempts(every)

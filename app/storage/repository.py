@@ -36,6 +36,7 @@ from app.storage.evidence import calibration_sha256, seal_campaign, seal_run
 from app.storage.models import (
     DEVICE_KINDS,
     RUN_STATUSES,
+    AnalysisRow,
     CalibrationRow,
     CampaignRow,
     DeviceRow,
@@ -620,11 +621,25 @@ def count_runs_by_status(session: Session, campaign_id: int) -> dict[str, int]:
     return counts
 
 
+def _delete_analyses(session: Session, subject_kind: str, ids) -> None:
+    """Delete the analyses of these campaigns/runs (they have no foreign key to cascade: an
+    id SQLite reuses must not inherit a deleted subject's analyses)."""
+    session.execute(
+        delete(AnalysisRow).where(
+            AnalysisRow.subject_kind == subject_kind, AnalysisRow.subject_id.in_(ids)
+        )
+    )
+
+
 def delete_campaign(session: Session, campaign_id: int) -> None:
-    """Delete a campaign with its runs and their series (ON DELETE CASCADE)."""
+    """Delete a campaign with its runs, their series (ON DELETE CASCADE) and the analyses of
+    the campaign and its runs."""
 
     def work() -> None:
         _get_row(session, CampaignRow, campaign_id, "campaign")
+        run_ids = select(RunRow.id).where(RunRow.campaign_id == campaign_id)
+        _delete_analyses(session, "run", run_ids)
+        _delete_analyses(session, "campaign", [campaign_id])
         session.execute(delete(CampaignRow).where(CampaignRow.id == campaign_id))
 
     _write(session, work)
@@ -882,10 +897,11 @@ def append_run_log(session: Session, run_id: int, text: str) -> None:
 
 
 def delete_run(session: Session, run_id: int) -> None:
-    """Delete a run and its series (ON DELETE CASCADE)."""
+    """Delete a run, its series (ON DELETE CASCADE) and its analyses."""
 
     def work() -> None:
         _get_row(session, RunRow, run_id, "run")
+        _delete_analyses(session, "run", [run_id])
         session.execute(delete(RunRow).where(RunRow.id == run_id))
 
     _write(session, work)

@@ -90,13 +90,18 @@ def campaign_report(
     ``overlay_runs`` those runs overlaid on one figure (as ``/compare/runs``). Rendered at
     once; ``POST …/report`` makes the same report as a background job."""
     ids = _overlay_ids(overlay_runs, overlay_align)
-    data, pdf = campaign_report_pdf(
-        session,
-        campaign_id,
-        compare_with=compare_with,
-        overlay_runs=ids,
-        overlay_align=overlay_align,
-    )
+    try:
+        data, pdf = campaign_report_pdf(
+            session,
+            campaign_id,
+            compare_with=compare_with,
+            overlay_runs=ids,
+            overlay_align=overlay_align,
+        )
+    except OverlayError as exc:  # e.g. an overlay run that does not exist
+        raise ApiProblem(
+            422, "validation-error", "Invalid request", str(exc), field=exc.field
+        ) from None
     return _pdf_response(data.document_id, pdf)
 
 
@@ -157,6 +162,10 @@ def queue_campaign_report(
         )
     except report_jobs.ReportBusyError as exc:
         raise ApiProblem(409, "report-in-progress", "Report already queued", str(exc)) from None
+    except OverlayError as exc:
+        raise ApiProblem(
+            422, "validation-error", "Invalid request", str(exc), field=exc.field
+        ) from None
     response.headers["Location"] = f"/api/v1/campaigns/{campaign_id}/report"
     return _job_out(campaign_id, state)
 
