@@ -17,7 +17,7 @@ from .analysis.drift_probability import (
     headline_drift,
 )
 from .analysis.iso15066 import DEFAULT_REGION, get_region
-from .analysis.scoring import score_recording
+from .analysis.scoring import judge_run
 from .analysis.validity import reassess_verdict
 from .campaigns import CampaignResult
 from .core.params import PlantParams
@@ -26,13 +26,17 @@ from .core.params import PlantParams
 def score_campaign(
     res: CampaignResult, plant: PlantParams, region_id: str = DEFAULT_REGION
 ) -> list[dict[str, Any]]:
-    """:func:`app.analysis.scoring.score_recording` of every run, then every verdict
+    """:func:`app.analysis.scoring.judge_run` of every run, then every verdict
     re-assessed with the repeatability the campaign's repeated conditions show."""
     lever = float(np.asarray(plant.lever_arm_m))
     scored = [
-        score_recording(
-            rec, body_region=region_id, lever_arm_m=lever, drift_a_per_s=spec.drift_ma_s * 1e-3
-        )
+        judge_run(
+            spec,
+            rec,
+            body_region=region_id,
+            lever_arm_m=lever,
+            drift_a_per_s=spec.drift_ma_s * 1e-3,
+        ).scored()
         for spec, rec in zip(res.specs, res.recordings, strict=True)
     ]
     rep = campaign_repeatability(verdict_inputs(res, scored))

@@ -108,3 +108,19 @@ def test_compensated_runs_without_a_model_are_refused_by_the_executor():
     )
     with pytest.raises(ValueError, match="need a velocity model"):
         SimulatedExecutor().execute(request)
+
+
+def test_a_run_result_is_the_scoring_with_its_spec_and_recording() -> None:
+    """:func:`app.analysis.scoring.judge_run` — what the CLI, the job system and uploads all
+    call — carries the spec and the recording beside exactly the scoring's numbers."""
+    from app.analysis.scoring import RunResult, judge_run, score_recording
+    from app.campaigns import RunSpec, simulate_specs
+    from app.core.params import PlantParams
+
+    spec = RunSpec(4.0, 90.0, False, 0)
+    rec = simulate_specs([spec], PlantParams(), seed=7)[0]
+    kw = {"body_region": "lower_arm_wrist", "drift_a_per_s": 0.09}
+    result = judge_run(spec, rec, **kw)
+    assert isinstance(result, RunResult) and result.spec is spec and result.recording is rec
+    assert result.scored() == score_recording(rec, **kw)
+    assert result.label == result.verdict["label"] in ("pass", "fail", "inconclusive", "invalid")

@@ -1,8 +1,12 @@
-"""Metrics and verdict of one recording (pure: recording in, JSON-ready dicts out)."""
+"""Metrics and verdict of one recording (pure: recording in, JSON-ready dicts out), and the
+:class:`RunResult` that carries them with the run's spec and recording — what the CLI's
+campaigns (:mod:`app.assessment`), the job system's runs (:mod:`app.jobs.runner`) and uploaded
+recordings (:mod:`app.jobs.imports`) all make with :func:`judge_run`."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -109,3 +113,39 @@ def score_recording(
         "stop_time_s": float(rec.stop_time_s) if stopped else None,
         "stop_reason": stop_reason,
     }
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One run judged (pure): ``spec`` what was asked (an :class:`app.campaigns.RunSpec`, a
+    stored run's spec, an uploaded bundle's), ``recording`` what was recorded, ``metrics`` /
+    ``validity`` / ``verdict`` what it means (JSON-ready, NaN → null), and how it stopped."""
+
+    spec: Any
+    recording: RunRecording
+    metrics: dict[str, Any]
+    validity: dict[str, Any]
+    verdict: dict[str, Any]
+    stop_time_s: float | None
+    stop_reason: str
+
+    @property
+    def label(self) -> str:
+        """The verdict's label (pass, fail, inconclusive, invalid)."""
+        return str(self.verdict.get("label"))
+
+    def scored(self) -> dict[str, Any]:
+        """The :func:`score_recording` dict (what the store and the CLI's tables take)."""
+        return {
+            "metrics": self.metrics,
+            "verdict": self.verdict,
+            "validity": self.validity,
+            "stop_time_s": self.stop_time_s,
+            "stop_reason": self.stop_reason,
+        }
+
+
+def judge_run(spec: Any, rec: RunRecording, **scoring: Any) -> RunResult:
+    """:func:`score_recording` of ``rec`` (its keyword arguments in ``scoring``) as a
+    :class:`RunResult` with ``spec``."""
+    return RunResult(spec=spec, recording=rec, **score_recording(rec, **scoring))

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from sqlalchemy.orm import Session
 
 from app.analysis.iso15066 import get_region
-from app.analysis.scoring import score_recording
+from app.analysis.scoring import judge_run
 from app.bundles import RunBundle
 from app.jobs.campaigns import PRESET_UPLOAD, PlanError, refresh_uncertainty
 from app.jobs.recordings import bundle_channels, bundle_recording, bundle_spec
@@ -63,13 +63,19 @@ def import_bundles(
     for b in bundles:
         spec = bundle_spec(b, source_file=source_file)
         reason = b.meta.extra.get("stop_reason")
-        scored = score_recording(
+        judged = judge_run(
+            spec,
             bundle_recording(b, spec),
             body_region=known_region(b.meta.body_region),
             stop_reason=str(reason) if reason else None,
             drift_a_per_s=b.meta.drift_ma_s * 1e-3,
         )
-        results = {k: scored[k] for k in ("stop_time_s", "stop_reason", "metrics", "verdict")}
+        results = {
+            "stop_time_s": judged.stop_time_s,
+            "stop_reason": judged.stop_reason,
+            "metrics": judged.metrics,
+            "verdict": judged.verdict,
+        }
         items.append((spec, bundle_channels(b), results))
     created = None
     if campaign_id is None:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 from huey.exceptions import TaskLockedException
 
-from app.analysis.scoring import score_recording
+from app.analysis.scoring import RunResult, judge_run
 from app.core.control import PIDGains
 from app.jobs import campaigns as campaign_jobs
 from app.jobs.executors import BatchRequest, ExecutedRun, Executor, RunInterrupted
@@ -190,7 +190,8 @@ def _mark(system: JobSystem, runs: Sequence[Run], status: str, error: str) -> No
 def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_requested: bool):
     """Store a physical run (see the module docstring)."""
     rec = done.recording
-    scored = score_recording(
+    result = judge_run(
+        run,
         rec,
         body_region=campaign.body_region,
         stop_reason=done.stop_reason,
@@ -216,25 +217,24 @@ def _store_executed(s, campaign: Campaign, run: Run, done: ExecutedRun, stop_req
             status,
             stop_time_s=done.stop_time_s,
             stop_reason=reason,
-            metrics=scored["metrics"],
-            verdict=scored["verdict"],
+            metrics=result.metrics,
+            verdict=result.verdict,
             deadline_misses=done.deadline_misses,
             **({"error": what} if status == "interrupted" else {}),
         )
-        label = scored["verdict"]["label"]
-        repo.append_run_log(s, run.id, f"{what}; all data kept, verdict {label}")
+        repo.append_run_log(s, run.id, f"{what}; all data kept, verdict {result.label}")
         return
-    _finish_scored(s, run.id, scored, deadline_misses=done.deadline_misses)
+    _finish_judged(s, run.id, result, deadline_misses=done.deadline_misses)
 
 
-def _finish_scored(s, run_id: int, scored: dict, *, deadline_misses: int = 0) -> None:
+def _finish_judged(s, run_id: int, result: RunResult, *, deadline_misses: int = 0) -> None:
     repo.finish_run(
         s,
         run_id,
-        stop_time_s=scored["stop_time_s"],
-        stop_reason=scored["stop_reason"],
-        metrics=scored["metrics"],
-        verdict=scored["verdict"],
+        stop_time_s=result.stop_time_s,
+        stop_reason=result.stop_reason,
+        metrics=result.metrics,
+        verdict=result.verdict,
         deadline_misses=deadline_misses,
     )
 
@@ -249,11 +249,11 @@ def _store_result(system: JobSystem, campaign: Campaign, run: Run, rec, should_s
                 repo.cancel_run(s, run.id)
                 repo.append_run_log(s, run.id, "cancelled on request; results discarded")
                 return
-            scored = score_recording(
-                rec, body_region=campaign.body_region, drift_a_per_s=run.drift_ma_s * 1e-3
+            result = judge_run(
+                run, rec, body_region=campaign.body_region, drift_a_per_s=run.drift_ma_s * 1e-3
             )
             repo.save_series(s, run.id, recording_channels(rec), replace=True)
-            _finish_scored(s, run.id, scored)
+            _finish_judged(s, run.id, result)
         except Exception as exc:
             try:
                 repo.fail_run(s, run.id, _error_text(exc))
