@@ -673,6 +673,7 @@ def campaign_report_data(
     except NotFoundError as exc:  # a run named in the request, not the report's subject
         raise OverlayError("query.overlay_runs", str(exc)) from None
     headline = _stored_or_none(headline_stored(session, campaign_id))
+    breach = breach_stored(session, campaign_id)
     every = cj.all_runs(session, campaign_id)
     runs = cj.latest_attempts(every)
     superseded = len(every) - len(runs)
@@ -731,8 +732,8 @@ def campaign_report_data(
         traces=traces,
         allowable_drift=allowable,
         allowable_drift_note=note,
-        breach_search=_done_result(breach_stored(session, campaign.id)),
-        breach_search_status=str(breach_stored(session, campaign.id)["status"]),
+        breach_search=_done_result(breach),
+        breach_search_status=str(breach["status"]),
         headline=headline,
         model=model,
         model_note=model_note,

@@ -69,8 +69,11 @@ def plotly_js(request: Request) -> Response:
     the browser accepts it, 304 when its ETag still matches."""
     raw, packed, etag, etag_gz = _plotly()
     zipped = accepts_gzip(request.headers.get("accept-encoding", ""))
-    headers = {"Cache-Control": _CACHE, "ETag": etag_gz if zipped else etag}
-    headers["Vary"] = "Accept-Encoding"
+    headers = {
+        "Cache-Control": _CACHE,
+        "ETag": etag_gz if zipped else etag,
+        "Vary": "Accept-Encoding",
+    }
     if _matches(request.headers.get("if-none-match", ""), (etag, etag_gz)):
         return Response(status_code=304, headers=headers)
     if zipped:

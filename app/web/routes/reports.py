@@ -62,15 +62,18 @@ OverlayAlign = Annotated[
 ]
 
 
+def _invalid(exc: OverlayError) -> ApiProblem:
+    """The 422 of a report parameter that cannot be followed, naming it."""
+    return ApiProblem(422, "validation-error", "Invalid request", str(exc), field=exc.field)
+
+
 def _overlay_ids(overlay_runs: str | None, overlay_align: str) -> list[int] | None:
     """The overlay run ids (or None), 422 naming the parameter that cannot be followed."""
     try:
         ids = None if overlay_runs is None else parse_run_ids(overlay_runs, "query.overlay_runs")
         check_alignment(overlay_align, "query.overlay_align")
     except OverlayError as exc:
-        raise ApiProblem(
-            422, "validation-error", "Invalid request", str(exc), field=exc.field
-        ) from None
+        raise _invalid(exc) from None
     return ids
 
 
@@ -99,9 +102,7 @@ def campaign_report(
             overlay_align=overlay_align,
         )
     except OverlayError as exc:  # e.g. an overlay run that does not exist
-        raise ApiProblem(
-            422, "validation-error", "Invalid request", str(exc), field=exc.field
-        ) from None
+        raise _invalid(exc) from None
     return _pdf_response(data.document_id, pdf)
 
 
@@ -163,9 +164,7 @@ def queue_campaign_report(
     except report_jobs.ReportBusyError as exc:
         raise ApiProblem(409, "report-in-progress", "Report already queued", str(exc)) from None
     except OverlayError as exc:
-        raise ApiProblem(
-            422, "validation-error", "Invalid request", str(exc), field=exc.field
-        ) from None
+        raise _invalid(exc) from None
     response.headers["Location"] = f"/api/v1/campaigns/{campaign_id}/report"
     return _job_out(campaign_id, state)
 
