@@ -223,7 +223,7 @@ def import_bundle(
     """Validate a bundle (or case) and store its runs; nothing is stored on any error."""
     from .bundles import BundleError, read_case
     from .jobs.campaigns import PlanError
-    from .jobs.imports import import_bundles
+    from .services.imports import import_bundles
 
     try:
         bundles = read_case(path)

@@ -27,7 +27,7 @@ from typer.testing import CliRunner
 from app.bundles import BundleError, read_case
 from app.cli import app as cli_app
 from app.jobs.campaigns import PlanError
-from app.jobs.imports import import_bundles
+from app.services.imports import import_bundles
 from app.settings import get_settings
 from app.storage.db import make_engine, make_session_factory, upgrade_database
 from app.storage.models import RunRow

@@ -304,13 +304,14 @@ def test_the_stored_twin_breach_search_is_printed(client: TestClient) -> None:
     """The breach search job stores its state as an analyses row (kind ``"breach"``); the
     report prints its result once done, and says when none is stored."""
     from app.jobs import breach
+    from app.services.analyses import request_breach_search
 
     body = {"name": "b", "preset": "custom", "speeds_deg_s": [8.0], "drifts_ma_s": [0.0],
             "repetitions": 1, "hold_s": 1.0, "queue": True}  # fmt: skip
     cid = _campaign(client, body)["id"]
     _, before, _ = _pdf(client, f"/api/v1/campaigns/{cid}/report.pdf")
     assert "No twin breach search is stored for this campaign" in before
-    breach.queue(client.app.state.runtime.jobs, cid)  # immediate queue: computed now
+    request_breach_search(client.app.state.runtime.jobs, cid)  # immediate queue: computed now
     with client.app.state.runtime.session_factory() as s:
         state = breach.stored(s, cid)
     assert state["status"] == "done", state

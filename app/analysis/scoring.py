@@ -1,7 +1,7 @@
 """Metrics and verdict of one recording (pure: recording in, JSON-ready dicts out), and the
 :class:`RunResult` that carries them with the run's spec and recording — what the CLI's
 campaigns (:mod:`app.assessment`), the job system's runs (:mod:`app.jobs.runner`) and uploaded
-recordings (:mod:`app.jobs.imports`) all make with :func:`judge_run`."""
+recordings (:mod:`app.services.imports`) all make with :func:`judge_run`."""
 
 from __future__ import annotations
 

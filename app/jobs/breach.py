@@ -44,16 +44,6 @@ def stored(session, campaign_id: int) -> dict[str, Any]:
     return analysis_state.load(session, KEY, campaign_id)
 
 
-def queue(system: JobSystem, campaign_id: int) -> None:
-    """Mark the search queued and queue its task (an active one is left as it is)."""
-    with system.session_factory() as s:
-        repo.get_campaign(s, campaign_id)  # NotFoundError for an unknown campaign
-        if stored(s, campaign_id)["status"] in ACTIVE:
-            return
-        analysis_state.save(s, KEY, campaign_id, {"status": "queued"})
-    system.enqueue_breach_search(campaign_id)
-
-
 def _json_safe(d: dict[str, Any]) -> dict[str, Any]:
     return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
@@ -83,4 +73,4 @@ def compute_and_store(system: JobSystem, campaign_id: int) -> None:
         analysis_state.save(s, KEY, campaign_id, final)
 
 
-__all__ = ["KEY", "compute_and_store", "queue", "seed_of", "stored"]
+__all__ = ["ACTIVE", "KEY", "compute_and_store", "seed_of", "stored"]

@@ -127,16 +127,4 @@ def stored(session, campaign_id: int) -> dict[str, Any]:
     return analysis_state.load(session, KEY, campaign_id)
 
 
-def queue(system: JobSystem, campaign_id: int, *, n_runs: int | None = None) -> None:
-    """Mark the headline queued and queue its task (a done campaign; raises ValueError else)."""
-    with system.session_factory() as s:
-        campaign = repo.get_campaign(s, campaign_id)
-        if campaign.status != "done":
-            raise ValueError(
-                f"campaign {campaign_id} is {campaign.status!r}; D* needs a done campaign"
-            )
-        mark_queued(s, campaign_id)
-    system.enqueue_allowable_drift(campaign_id, n_runs=n_runs)
-
-
 __all__ = ["KEY", "compute", "compute_and_store", "mark_queued", "observed", "stored"]

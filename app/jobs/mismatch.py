@@ -178,7 +178,7 @@ def run_analysis(session, run_id: int) -> dict[str, Any] | None:
     return _entry(analyses.get(session, MISMATCH_KEY, "run", run_id))
 
 
-def _store(session, scope: str, target_id: int, entry: Mapping[str, Any]) -> None:
+def store_entry(session, scope: str, target_id: int, entry: Mapping[str, Any]) -> None:
     analyses.put(
         session,
         MISMATCH_KEY,
@@ -209,7 +209,7 @@ def analysis_entry(session, scope: str, target_id: int) -> dict[str, Any] | None
     return _load_entry(session, scope, target_id)
 
 
-def _in_progress(entry: Mapping[str, Any] | None) -> bool:
+def in_progress(entry: Mapping[str, Any] | None) -> bool:
     if not entry or entry.get("status") not in ("queued", "running"):
         return False
     since = entry.get("started_at") or entry.get("queued_at") or 0.0
@@ -224,7 +224,7 @@ def campaign_done_runs(session, campaign_id: int) -> list[Run]:
     return [r for r in cj.latest_attempts(cj.all_runs(session, campaign_id)) if r.status == "done"]
 
 
-def _choose_runs(session, campaign_id: int, run_ids: Sequence[int] | None) -> list[int]:
+def choose_runs(session, campaign_id: int, run_ids: Sequence[int] | None) -> list[int]:
     done = campaign_done_runs(session, campaign_id)
     if run_ids:
         by_id = {r.id: r for r in cj.all_runs(session, campaign_id)}
@@ -261,54 +261,10 @@ def _choose_runs(session, campaign_id: int, run_ids: Sequence[int] | None) -> li
     return chosen
 
 
-# --- requesting ------------------------------------------------------------------------------
+# --- requesting (the use case is app.services.analyses) ----------------------------------
 
 
-def request_campaign_analysis(
-    jobs, campaign_id: int, run_ids: Sequence[int] | None = None
-) -> dict[str, Any]:
-    """Queue the analysis of a campaign's done runs (or of ``run_ids``); returns the entry as
-    stored after queueing (with an immediate queue: already done or failed).
-
-    NotFoundError for an unknown campaign; :class:`MismatchRequestError` when it has no done
-    run or an analysis is already queued or running."""
-    with jobs.session_factory() as session:
-        if _in_progress(_load_entry(session, "campaign", campaign_id)):
-            raise MismatchRequestError(
-                "analysis-in-progress",
-                "Analysis already queued",
-                f"campaign {campaign_id}: a mismatch analysis is already queued or running",
-            )
-        chosen = _choose_runs(session, campaign_id, run_ids)
-        _store(session, "campaign", campaign_id, _queued_entry("campaign", chosen))
-    jobs.enqueue_mismatch_campaign(campaign_id)
-    with jobs.session_factory() as session:
-        return analysis_entry(session, "campaign", campaign_id) or {}
-
-
-def request_run_analysis(jobs, run_id: int) -> dict[str, Any]:
-    """Queue the analysis of one done run (see :func:`request_campaign_analysis`)."""
-    with jobs.session_factory() as session:
-        run = repo.get_run(session, run_id)
-        if run.status != "done":
-            raise MismatchRequestError(
-                "not-analysable",
-                "Run not done",
-                f"run {run_id} is {run.status!r}; only a done run has a recording",
-            )
-        if _in_progress(run_analysis(session, run_id)):
-            raise MismatchRequestError(
-                "analysis-in-progress",
-                "Analysis already queued",
-                f"run {run_id}: a mismatch analysis is already queued or running",
-            )
-        _store(session, "run", run_id, _queued_entry("run", [run_id]))
-    jobs.enqueue_mismatch_run(run_id)
-    with jobs.session_factory() as session:
-        return analysis_entry(session, "run", run_id) or {}
-
-
-def _queued_entry(scope: str, run_ids: Sequence[int]) -> dict[str, Any]:
+def queued_entry(scope: str, run_ids: Sequence[int]) -> dict[str, Any]:
     return {
         "status": "queued",
         "scope": scope,
@@ -341,7 +297,7 @@ def _execute(system, scope: str, target_id: int) -> None:
         if not entry or entry.get("status") != "queued":
             return  # superseded or already handled
         entry = {**entry, "status": "running", "started_at": time.time()}
-        _store(session, scope, target_id, entry)
+        store_entry(session, scope, target_id, entry)
     try:
         with system.session_factory() as session:
             result, overlays = run_analysis_now(session, entry["run_ids"])
@@ -357,7 +313,7 @@ def _execute(system, scope: str, target_id: int) -> None:
         entry = {**entry, "status": "failed", "error": detail, "result": None, "overlays": None}
     entry["finished_at"] = time.time()
     with system.session_factory() as session:
-        _store(session, scope, target_id, entry)
+        store_entry(session, scope, target_id, entry)
 
 
 def run_analysis_now(

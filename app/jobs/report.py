@@ -16,10 +16,8 @@ import time
 import traceback
 from typing import TYPE_CHECKING, Any
 
-from app.services.compare import OverlayError
 from app.storage import analyses
 from app.storage import repository as repo
-from app.storage.errors import NotFoundError
 
 if TYPE_CHECKING:
     from app.jobs.system import JobSystem
@@ -59,54 +57,6 @@ def stored_pdf(session, campaign_id: int) -> tuple[dict[str, Any], bytes] | None
         return None
     pdf = analyses.artefact(session, KEY, "campaign", campaign_id)
     return None if pdf is None else (state["result"], pdf)
-
-
-def queue(
-    system: JobSystem,
-    campaign_id: int,
-    *,
-    compare_with: int | None = None,
-    overlay_runs: list[int] | None = None,
-    overlay_align: str = "contact",
-) -> dict[str, Any]:
-    """Queue the campaign's report; its state after queueing (with an immediate queue: done).
-
-    NotFoundError for an unknown campaign or ``compare_with``; OverlayError naming
-    ``query.overlay_runs`` for an unknown overlay run; :class:`ReportBusyError` when one is
-    already queued or running (and not stale)."""
-    with system.session_factory() as s:
-        state = status(s, campaign_id)
-        if compare_with is not None:
-            repo.get_campaign(s, compare_with)
-        for run_id in overlay_runs or ():
-            try:
-                repo.get_run(s, run_id)
-            except NotFoundError as exc:
-                raise OverlayError("query.overlay_runs", str(exc)) from None
-        since = state.get("started_at") or state.get("queued_at") or 0.0
-        if state["status"] in ACTIVE and time.time() - float(since) < STALE_AFTER_S:
-            raise ReportBusyError(f"campaign {campaign_id}: a report is already {state['status']}")
-        analyses.put(
-            s,
-            KEY,
-            "campaign",
-            campaign_id,
-            status="queued",
-            parameters={
-                "compare_with": compare_with,
-                "overlay_runs": overlay_runs,
-                "overlay_align": overlay_align,
-            },
-            result=None,
-            artefact=None,
-            error=None,
-            queued_at=time.time(),
-            started_at=None,
-            finished_at=None,
-        )
-    system.enqueue_campaign_report(campaign_id)
-    with system.session_factory() as s:
-        return status(s, campaign_id)
 
 
 def render(system: JobSystem, campaign_id: int) -> None:

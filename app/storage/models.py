@@ -15,6 +15,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     Boolean,
     CheckConstraint,
     Double,
@@ -158,6 +159,7 @@ class RunRow(Base):
         UniqueConstraint("campaign_id", "index_in_campaign"),
         Index("ix_runs_campaign_id_status", "campaign_id", "status"),
         Index("ix_runs_status", "status"),
+        Index("ix_runs_campaign_id_phase", "campaign_id", "phase"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -169,8 +171,22 @@ class RunRow(Base):
     drift_ma_s: Mapped[float] = mapped_column(Double)
     compensation: Mapped[bool] = mapped_column(Boolean)
     repetition: Mapped[int] = mapped_column(Integer, default=0)
-    #: Everything else: stop signal, threshold, window, cycle, pose, seed…
+    #: Everything else: stop signal, threshold, window, cycle, pose, seed… (the record)
     conditions: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    # The most queried fields of ``conditions`` as columns (migration 0005), written from
+    # :class:`app.core.conditions.RunConditions` in the same transaction as ``conditions``.
+    #: Stop threshold, A.
+    stop_current_a: Mapped[float | None] = mapped_column(Double)
+    #: ``measured`` or ``filtered``.
+    stop_signal: Mapped[str | None] = mapped_column(String(32))
+    #: Median-filter window of the stop rule, samples.
+    median_window: Mapped[int | None] = mapped_column(Integer)
+    #: Hold after the expected stop, s.
+    hold_s: Mapped[float | None] = mapped_column(Double)
+    #: The simulated run's noise seed (NULL: a recorded run).
+    seed: Mapped[int | None] = mapped_column(BigInteger)
+    #: Campaign stage (``calibration``, ``evaluation``, ``main``; NULL: not stated).
+    phase: Mapped[str | None] = mapped_column(String(32))
     stop_time_s: Mapped[float | None] = mapped_column(Double)
     stop_reason: Mapped[str | None] = mapped_column(Text)
     error: Mapped[str | None] = mapped_column(Text)

@@ -25,6 +25,7 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.core.calibration import DeviceCalibration, check_plausible_slopes
+from app.core.conditions import RunConditions
 from app.storage import audit, series_codec
 from app.storage.errors import (
     IllegalTransitionError,
@@ -98,12 +99,38 @@ def _is_busy(exc: BaseException) -> bool:
     return "database is locked" in text or "database is busy" in text
 
 
-def _write(session: Session, work: Callable[[], T]) -> T:
-    """Run ``work`` then commit, as one transaction; roll back and re-raise on any error. A
-    transaction SQLite refuses as busy is rolled back and run again from the start (up to
-    :data:`BUSY_ATTEMPTS` times, waits doubling from :data:`BUSY_FIRST_WAIT_S`)."""
+#: ``session.info`` key counting the :func:`transaction` calls open on a session.
+_OPEN_TRANSACTIONS = "driftguard.open_transactions"
+
+
+def in_transaction(session: Session) -> bool:
+    """Whether a :func:`transaction` is open on ``session`` (its writes commit at its end)."""
+    return bool(session.info.get(_OPEN_TRANSACTIONS))
+
+
+def transaction(session: Session, work: Callable[[], T]) -> T:
+    """Run ``work`` then commit, as ONE transaction; roll back and re-raise on any error.
+
+    The unit of work of a use case (:mod:`app.services`): every repository write inside
+    ``work`` joins this transaction — it flushes (so later reads in ``work`` see it) but commits
+    only when the outermost ``transaction`` returns, so a failure half-way leaves nothing
+    stored and needs no compensating delete. Called inside another ``transaction`` it just runs
+    ``work`` (the outer one commits or rolls back). A transaction SQLite refuses as busy is
+    rolled back and ``work`` runs again from the start (up to :data:`BUSY_ATTEMPTS` times,
+    waits doubling from :data:`BUSY_FIRST_WAIT_S`) — so ``work`` must only touch the store.
+    """
+    depth = int(session.info.get(_OPEN_TRANSACTIONS, 0))
+    if depth:
+        session.info[_OPEN_TRANSACTIONS] = depth + 1
+        try:
+            result = work()
+            session.flush()
+            return result
+        finally:
+            session.info[_OPEN_TRANSACTIONS] = depth
     wait_s = BUSY_FIRST_WAIT_S
     for attempt in range(BUSY_ATTEMPTS):
+        session.info[_OPEN_TRANSACTIONS] = 1
         try:
             result = work()
             session.flush()
@@ -115,7 +142,13 @@ def _write(session: Session, work: Callable[[], T]) -> T:
                 raise
             time.sleep(wait_s)
             wait_s *= 2
+        finally:
+            session.info.pop(_OPEN_TRANSACTIONS, None)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+#: Every repository write is one :func:`transaction` (joining the caller's when one is open).
+_write = transaction
 
 
 #: Row ids and offsets are 64-bit signed integers in SQLite and PostgreSQL; a larger one cannot
@@ -648,6 +681,26 @@ def delete_campaign(session: Session, campaign_id: int) -> None:
 # --- runs ------------------------------------------------------------------------------------
 
 
+#: Longest phase name kept in the ``phase`` column (a longer one stays in the JSON only).
+_PHASE_CHARS = 32
+
+
+def condition_columns(conditions: Mapping[str, Any]) -> dict[str, Any]:
+    """The run columns derived from a ``conditions`` object (migration 0005): the stop rule,
+    hold, seed and phase as :class:`~app.core.conditions.RunConditions` reads them (raises
+    :class:`~app.core.conditions.ConditionsError` naming a bad key)."""
+    c = RunConditions.from_json(conditions)
+    phase = c.phase if c.phase is not None and len(c.phase) <= _PHASE_CHARS else None
+    return {
+        "stop_current_a": c.stop_current_a,
+        "stop_signal": c.stop_signal,
+        "median_window": c.median_window,
+        "hold_s": c.hold_s,
+        "seed": c.seed if c.seed is not None and abs(c.seed) < MAX_ROW_ID else None,
+        "phase": phase,
+    }
+
+
 def _add_runs(session: Session, campaign_id: int, specs: Sequence[RunSpec]) -> list[RunRow]:
     next_index = session.scalar(
         select(func.coalesce(func.max(RunRow.index_in_campaign) + 1, 0)).where(
@@ -670,6 +723,7 @@ def _add_runs(session: Session, campaign_id: int, specs: Sequence[RunSpec]) -> l
                 compensation=bool(spec.compensation),
                 repetition=int(spec.repetition),
                 conditions=dict(spec.conditions),
+                **condition_columns(spec.conditions),
                 physical=bool(spec.physical),
                 device_cell_id=spec.device_cell_id,
                 queued_at=time.time(),
@@ -710,14 +764,23 @@ def list_runs(
     *,
     campaign_id: int | None = None,
     status: str | Sequence[str] | None = None,
+    phase: str | None = None,
+    stop_signal: str | None = None,
+    seed: int | None = None,
     limit: int = 100,
     offset: int = 0,
 ) -> Page[Run]:
     """Runs ordered by campaign then ``index_in_campaign``, filtered by campaign and/or status
-    (one status or several)."""
+    (one status or several) and by the condition columns ``phase``, ``stop_signal`` and
+    ``seed`` (all given must hold)."""
     stmt = select(RunRow).order_by(RunRow.campaign_id, RunRow.index_in_campaign, RunRow.id)
     if campaign_id is not None:
         stmt = stmt.where(RunRow.campaign_id == campaign_id)
+    for column, value in ((RunRow.phase, phase), (RunRow.stop_signal, stop_signal)):
+        if value is not None:
+            stmt = stmt.where(column == value)
+    if seed is not None:
+        stmt = stmt.where(RunRow.seed == int(seed))
     if status is not None:
         wanted = [status] if isinstance(status, str) else list(status)
         stmt = stmt.where(RunRow.status.in_(wanted))
@@ -1176,6 +1239,8 @@ def update_run_conditions(session: Session, run_id: int, updates: Mapping[str, A
     def work() -> Run:
         row = _get_row(session, RunRow, run_id, "run")
         row.conditions = {**(row.conditions or {}), **dict(updates)}
+        for name, value in condition_columns(row.conditions).items():
+            setattr(row, name, value)
         session.flush()
         return run_record(row)
 

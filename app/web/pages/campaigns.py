@@ -22,8 +22,8 @@ from app.core.control import StopRule
 from app.jobs import breach as breach_jobs
 from app.jobs import campaigns as cj
 from app.jobs.campaigns import CampaignStateError, PlanError
-from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
+from app.services import analyses as analysis_requests
 from app.services import notes as notes_service
 from app.services import summaries
 from app.storage import repository as repo
@@ -574,7 +574,7 @@ def campaign_allowable_drift(
 def campaign_compute_headline(campaign_id: int, jobs: JobsDep, user: CurrentUser):
     """Queue the headline D* of a done campaign, then back to the page (303)."""
     try:
-        queue_headline(jobs, campaign_id, n_runs=jobs.headline_mc_runs or 2000)
+        analysis_requests.request_headline(jobs, campaign_id, n_runs=jobs.headline_mc_runs or 2000)
     except ValueError:
         pass  # the page says the campaign is not done
     return see_other(f"/campaigns/{campaign_id}/allowable-drift")
@@ -600,7 +600,7 @@ def campaign_queue_breach_search(
 ):
     """Queue the twin breach search; the fragment (htmx) or back to the page (303)."""
     repo.get_campaign(session, campaign_id)  # 404 for an unknown campaign
-    breach_jobs.queue(jobs, campaign_id)
+    analysis_requests.request_breach_search(jobs, campaign_id)
     if is_htmx(request):
         session.expire_all()
         return campaign_breach_search(request, campaign_id, session, user)

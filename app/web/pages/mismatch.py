@@ -17,6 +17,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 
 from app.jobs import mismatch as mj
+from app.services import analyses as analysis_requests
 from app.services import mismatch_view as mview
 from app.storage import repository as repo
 from app.vocabulary import shown, shown_unit
@@ -209,7 +210,7 @@ def campaign_mismatch_queue(
         session,
         "campaign",
         campaign_id,
-        lambda: mj.request_campaign_analysis(jobs, campaign_id),
+        lambda: analysis_requests.request_campaign_mismatch(jobs, campaign_id),
     )
 
 
@@ -224,4 +225,10 @@ def run_mismatch_queue(
     request: Request, run_id: int, session: SessionDep, jobs: JobsDep, user: CurrentUser
 ):
     """Queue one run's mismatch analysis."""
-    return _queue(request, session, "run", run_id, lambda: mj.request_run_analysis(jobs, run_id))
+    return _queue(
+        request,
+        session,
+        "run",
+        run_id,
+        lambda: analysis_requests.request_run_mismatch(jobs, run_id),
+    )

@@ -6,6 +6,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 
 from app.jobs import report as report_jobs
+from app.services import analyses as analysis_requests
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import PageRoute, is_htmx, render, see_other
@@ -28,7 +29,7 @@ def queue_report_job(
     """Queue the campaign's PDF; the fragment (htmx) or back to the summary (303)."""
     repo.get_campaign(session, campaign_id)  # 404 for an unknown campaign
     try:
-        report_jobs.queue(jobs, campaign_id)
+        analysis_requests.request_campaign_report(jobs, campaign_id)
     except report_jobs.ReportBusyError:
         pass  # the fragment shows the one in progress
     if is_htmx(request):

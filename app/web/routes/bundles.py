@@ -12,8 +12,8 @@ from fastapi.responses import Response
 from app.bundles import read_case, write_bundle, write_case
 from app.jobs import campaigns as cj
 from app.jobs.headline import stored as stored_headline
-from app.jobs.imports import import_bundles
 from app.jobs.recordings import run_to_bundle
+from app.services.imports import import_bundles
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, SessionDep
 from app.web.problems import ApiProblem

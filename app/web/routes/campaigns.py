@@ -10,13 +10,14 @@ from fastapi import Query, Response, status
 from app.analysis.iso15066 import LIMIT_TABLE
 from app.analysis.validity import verdict_view
 from app.jobs import campaigns as cj
-from app.jobs.headline import queue as queue_headline
 from app.jobs.headline import stored as stored_headline
+from app.services import analyses as analysis_requests
 from app.services import summaries
 from app.storage import repository as repo
 from app.storage.models import RUN_STATUSES
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
+from app.web.routes.runs import PhaseQuery, SeedQuery, StopSignalQuery
 from app.web.routing import one_hop_router
 from app.web.schemas import (
     CampaignIn,
@@ -110,11 +111,21 @@ def campaign_runs(
     page: PageDep,
     user: CurrentUser,
     status_: RunStatusQuery = None,
+    phase: PhaseQuery = None,
+    stop_signal: StopSignalQuery = None,
+    seed: SeedQuery = None,
 ) -> PageOut[RunOut]:
     """The campaign's runs in order (every attempt)."""
     repo.get_campaign(session, campaign_id)
     p = repo.list_runs(
-        session, campaign_id=campaign_id, status=status_, limit=page.limit, offset=page.offset
+        session,
+        campaign_id=campaign_id,
+        status=status_,
+        phase=phase,
+        stop_signal=stop_signal,
+        seed=seed,
+        limit=page.limit,
+        offset=page.offset,
     )
     return PageOut(
         items=[RunOut.of(r) for r in p.items], total=p.total, limit=p.limit, offset=p.offset
@@ -341,7 +352,7 @@ def queue_allowable_drift(
     rate; default the service's ``DRIFTGUARD_HEADLINE_MC_RUNS``, 2000 if that is 0)."""
     n = n_runs or jobs.headline_mc_runs or 2000
     try:
-        queue_headline(jobs, campaign_id, n_runs=n)
+        analysis_requests.request_headline(jobs, campaign_id, n_runs=n)
     except ValueError as exc:
         raise ApiProblem(409, "campaign-not-done", "Campaign not done", str(exc)) from exc
     with jobs.session_factory() as s:

@@ -17,6 +17,7 @@ from fastapi import Query, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.jobs import mismatch as mj
+from app.services import analyses as analysis_requests
 from app.storage import repository as repo
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.problems import ApiProblem
@@ -126,7 +127,7 @@ def queue_campaign_mismatch(
         response,
         "campaign",
         campaign_id,
-        lambda: mj.request_campaign_analysis(jobs, campaign_id, run_ids),
+        lambda: analysis_requests.request_campaign_mismatch(jobs, campaign_id, run_ids),
     )
 
 
@@ -148,7 +149,9 @@ def queue_run_mismatch(
     run_id: int, response: Response, jobs: JobsDep, user: CurrentUser
 ) -> MismatchOut:
     """Queue the mismatch analysis of one done run."""
-    return _queued(response, "run", run_id, lambda: mj.request_run_analysis(jobs, run_id))
+    return _queued(
+        response, "run", run_id, lambda: analysis_requests.request_run_mismatch(jobs, run_id)
+    )
 
 
 @router.get("/runs/{run_id}/mismatch", response_model=MismatchOut)

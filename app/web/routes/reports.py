@@ -15,6 +15,7 @@ from pydantic import Field
 
 from app.jobs import report as report_jobs
 from app.reports import campaign_report_pdf, run_report_pdf
+from app.services import analyses as analysis_requests
 from app.services.compare import (
     ALIGNMENTS,
     MAX_OVERLAY_RUNS,
@@ -154,7 +155,7 @@ def queue_campaign_report(
     while one is queued or running."""
     ids = _overlay_ids(overlay_runs, overlay_align)
     try:
-        state = report_jobs.queue(
+        state = analysis_requests.request_campaign_report(
             jobs,
             campaign_id,
             compare_with=compare_with,

@@ -17,6 +17,18 @@ from app.web.schemas import PageOut, RunOut
 
 #: ``?status=`` filters: one of the known values, else a 422 naming ``query.status``
 RunStatusQuery = Annotated[Literal[RUN_STATUSES] | None, Query(alias="status")]  # type: ignore[valid-type]
+#: Filters on the run condition columns (migration 0005).
+PhaseQuery = Annotated[
+    str | None,
+    Query(max_length=32, description="campaign stage: calibration, evaluation or main"),
+]
+StopSignalQuery = Annotated[
+    Literal["measured", "filtered"] | None,
+    Query(description="the stop rule's current signal"),
+]
+SeedQuery = Annotated[
+    int | None, Query(ge=-(2**63) + 1, le=2**63 - 1, description="the simulated run's seed")
+]
 
 router = one_hop_router(prefix="/runs", tags=["runs"])
 
@@ -28,10 +40,20 @@ def list_runs(
     user: CurrentUser,
     campaign_id: Annotated[int | None, Query(ge=1, le=2**63 - 1)] = None,
     status_: RunStatusQuery = None,
+    phase: PhaseQuery = None,
+    stop_signal: StopSignalQuery = None,
+    seed: SeedQuery = None,
 ) -> PageOut[RunOut]:
     """Runs by campaign and index, optionally filtered (an unknown ``status`` is a 422)."""
     p = repo.list_runs(
-        session, campaign_id=campaign_id, status=status_, limit=page.limit, offset=page.offset
+        session,
+        campaign_id=campaign_id,
+        status=status_,
+        phase=phase,
+        stop_signal=stop_signal,
+        seed=seed,
+        limit=page.limit,
+        offset=page.offset,
     )
     return PageOut(
         items=[RunOut.of(r) for r in p.items], total=p.total, limit=p.limit, offset=p.offset

@@ -1,7 +1,11 @@
-"""Importing recording bundles into the store: shared by the REST upload and ``driftguard import``.
+"""The import use case: recording bundles into the store, for the REST upload and ``driftguard
+import`` alike.
 
-Every run of a bundle (or case) is validated by the bundle reader, scored (metrics, verdict) and
-stored as a done run with its series, in one transaction; on any error nothing is stored.
+Every run of a bundle (or case) is validated by the bundle reader and scored (metrics, verdict:
+:func:`app.analysis.scoring.judge_run`) before anything is written; then the new campaign (when
+one is made), every run with its series and the re-assessed verdicts are stored in ONE
+transaction (:func:`app.storage.repository.transaction`). On any error nothing is stored — no
+campaign is created and then deleted again.
 """
 
 from __future__ import annotations
@@ -77,23 +81,21 @@ def import_bundles(
             "verdict": judged.verdict,
         }
         items.append((spec, bundle_channels(b), results))
-    created = None
-    if campaign_id is None:
-        created = repo.create_campaign(
-            session,
-            name=name or source_file,
-            preset=PRESET_UPLOAD,
-            status="done",
-            body_region=known_region(bundles[0].meta.body_region),
-            config={"source_file": source_file},
-        )
-        campaign_id = created.id
-    try:
-        runs = repo.import_recorded_runs(session, campaign_id, items)
-    except Exception:
-        if created is not None:
-            repo.delete_campaign(session, created.id)
-        raise
-    if refresh_uncertainty(session, campaign_id):
-        runs = [repo.get_run(session, r.id) for r in runs]
-    return repo.get_campaign(session, campaign_id), runs
+
+    def work() -> tuple[int, list[int]]:
+        target_id = campaign_id
+        if target_id is None:
+            target_id = repo.create_campaign(
+                session,
+                name=name or source_file,
+                preset=PRESET_UPLOAD,
+                status="done",
+                body_region=known_region(bundles[0].meta.body_region),
+                config={"source_file": source_file},
+            ).id
+        stored = repo.import_recorded_runs(session, target_id, items)
+        refresh_uncertainty(session, target_id)
+        return target_id, [r.id for r in stored]
+
+    target_id, run_ids = repo.transaction(session, work)
+    return repo.get_campaign(session, target_id), [repo.get_run(session, i) for i in run_ids]
