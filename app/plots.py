@@ -2,7 +2,7 @@
 
 Drawn by the report's figure module (:mod:`app.reports.figures`), so ``replicate``'s files and
 the PDF report show the same figures; the format follows the file's extension (``.png``,
-``.svg`` or ``.pdf``). Every axis is labelled with units.
+``.svg``, ``.pdf`` or ``.json`` for Plotly JSON). Every axis is labelled with units.
 """
 
 from __future__ import annotations
@@ -24,10 +24,11 @@ def _write(data: bytes, path: Path) -> Path:
 
 
 def _fmt(path: Path) -> str:
-    fmt = Path(path).suffix.lstrip(".").lower()
-    if fmt not in figures.FORMATS:
-        raise ValueError(f"{path}: a figure file ends in one of {figures.FORMATS}")
-    return fmt
+    ext = Path(path).suffix.lstrip(".").lower()
+    by_ext = {e: f for f, e in figures.EXTENSIONS.items()}
+    if ext not in by_ext:
+        raise ValueError(f"{path}: a figure file ends in one of {tuple(by_ext)}")
+    return by_ext[ext]
 
 
 def plot_fig8(cv: CVResult, path: Path) -> Path:

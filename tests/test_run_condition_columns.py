@@ -54,7 +54,7 @@ def test_every_written_run_has_columns_equal_to_its_typed_conditions(factory) ->
         s.refresh(row)
         assert (row.stop_current_a, row.phase) == (2.0, "main")
         # a bad value is refused, naming the key, and nothing is written
-        with pytest.raises(ConditionsError, match="conditions.hold_s"):
+        with pytest.raises(ConditionsError, match=r"conditions\.hold_s"):
             repo.update_run_conditions(s, rid, {"hold_s": -1.0})
         s.refresh(row)
         assert row.hold_s == _typed(row.conditions)["hold_s"] and row.conditions["hold_s"] != -1.0
@@ -62,7 +62,7 @@ def test_every_written_run_has_columns_equal_to_its_typed_conditions(factory) ->
             speed_deg_s=8, drift_ma_s=0, compensation=False, conditions={"median_window": 0}
         )
         n = s.scalar(text("SELECT count(*) FROM runs"))
-        with pytest.raises(ConditionsError, match="conditions.median_window"):
+        with pytest.raises(ConditionsError, match=r"conditions\.median_window"):
             repo.create_runs(s, cid, [spec])
         assert s.scalar(text("SELECT count(*) FROM runs")) == n
 

@@ -1,6 +1,8 @@
-"""Report figures as SVG (vector) bytes — or PNG/PDF (``fmt=``): Fig. 9/10-style plots, allowable
-drift, CV curve, mismatch overlays. The one figure module: the PDF report embeds their SVG, the
-CLI's ``replicate`` writes their PNG (:mod:`app.plots`).
+"""Report figures as SVG (vector) bytes — or PNG, PDF or Plotly figure JSON (``fmt=``): Fig.
+9/10-style plots, allowable drift, CV curve, mismatch overlays. The one figure module: the PDF
+report embeds their SVG, the CLI's ``replicate`` writes their PNG (:mod:`app.plots`), the API's
+``/figures/`` endpoints serve any of the four (``fmt="plotly"``: the same drawing read back as
+Plotly JSON by :mod:`app.reports.figure_plotly`).
 
 Pure: data in, bytes out. Figures are drawn at their printed size (``WIDTH_IN``, the PDF's
 text width) with small type so they embed at 1:1. Text is converted to paths (``svg.fonttype``
@@ -27,6 +29,7 @@ from matplotlib.lines import Line2D
 
 from app.analysis.iso15066 import BodyRegion
 from app.reports.data import Trace
+from app.reports.figure_plotly import figure_json
 from app.vocabulary import label
 
 #: Printed width of a full-width figure, inches (the PDF's 180 mm text width).
@@ -64,8 +67,18 @@ _RC = {
 _LOCK = threading.Lock()
 
 
-#: Output formats of every figure function (``fmt=``): vector for the PDF, raster for files.
-FORMATS = ("svg", "png", "pdf")
+#: Output formats of every figure function (``fmt=``): vector for the PDF, raster for files,
+#: Plotly figure JSON for a browser or a rig (:mod:`app.reports.figure_plotly`).
+FORMATS = ("svg", "png", "pdf", "plotly")
+#: File extension of each format.
+EXTENSIONS = {"svg": "svg", "png": "png", "pdf": "pdf", "plotly": "json"}
+#: Media type of each format.
+MEDIA_TYPES = {
+    "svg": "image/svg+xml",
+    "png": "image/png",
+    "pdf": "application/pdf",
+    "plotly": "application/json",
+}
 #: Raster resolution of ``fmt="png"``, dots per inch (at the printed size).
 PNG_DPI = 200
 
@@ -118,6 +131,8 @@ def _svg(fig: Figure) -> bytes:
 def _encode(fig: Figure, fmt: str) -> bytes:
     if fmt == "svg":
         return _svg(fig)
+    if fmt == "plotly":
+        return figure_json(fig)
     buf = io.BytesIO()
     meta = {"Software": None} if fmt == "png" else {"Creator": None, "CreationDate": None}
     fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=meta)

@@ -7,15 +7,16 @@ of :mod:`app.services.summaries`); the renderer is pure. An unknown id answers 4
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import Query
 from fastapi.responses import Response
 from pydantic import Field
 
 from app.jobs import report as report_jobs
-from app.reports import campaign_report_pdf, run_report_pdf
+from app.reports import campaign_report_pdf, figures, run_report_pdf
 from app.services import analyses as analysis_requests
+from app.services import figures as figure_service
 from app.services.compare import (
     ALIGNMENTS,
     MAX_OVERLAY_RUNS,
@@ -23,6 +24,7 @@ from app.services.compare import (
     check_alignment,
     parse_run_ids,
 )
+from app.services.figures import CAMPAIGN_FIGURES
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.openapi_problems import NAMES_RECORDS
 from app.web.problems import ApiProblem
@@ -105,6 +107,53 @@ def campaign_report(
     except OverlayError as exc:  # e.g. an overlay run that does not exist
         raise _invalid(exc) from None
     return _pdf_response(data.document_id, pdf)
+
+
+FigureFormat = Annotated[
+    Literal[figures.FORMATS],  # type: ignore[valid-type]
+    Query(
+        alias="format",
+        description="svg, png or pdf (as the PDF report draws it) or plotly (Plotly figure "
+        "JSON of the same drawing: Plotly.newPlot(el, fig.data, fig.layout))",
+    ),
+]
+_FIGURE = {
+    200: {
+        "content": {t: {} for t in dict.fromkeys(figures.MEDIA_TYPES.values())},
+        "description": "the figure in the asked format",
+    }
+}
+
+
+@router.get(
+    "/campaigns/{campaign_id}/figures/{figure}",
+    response_class=Response,
+    responses=_FIGURE,
+)
+def campaign_figure(
+    campaign_id: int,
+    figure: Literal[CAMPAIGN_FIGURES],  # type: ignore[valid-type]
+    session: SessionDep,
+    user: CurrentUser,
+    fmt: FigureFormat = "svg",
+) -> Response:
+    """One of the campaign report's figures — ``fig10`` (steady-state force and deformation vs
+    drift rate), ``allowable-drift`` (current vs force, the fit to the limit), ``fig9``
+    (representative traces) — drawn by the report's figure module from the stored results,
+    as SVG, PNG, PDF or Plotly JSON. 409 ``no-figure-data`` while the campaign has nothing to
+    draw."""
+    try:
+        body = figure_service.campaign_figure(session, campaign_id, figure, fmt)
+    except figure_service.FigureUnavailable as exc:
+        raise ApiProblem(
+            409, "no-figure-data", "Nothing to draw yet", f"campaign {campaign_id}: {exc}"
+        ) from None
+    name = f"campaign-{campaign_id}-{figure}.{figures.EXTENSIONS[fmt]}"
+    return Response(
+        body,
+        media_type=figures.MEDIA_TYPES[fmt],
+        headers={"Content-Disposition": f'inline; filename="{name}"', "Cache-Control": "no-store"},
+    )
 
 
 class ReportJobOut(LifecycleUtc):
