@@ -186,7 +186,7 @@ def test_a_campaigns_figures_over_the_api_in_every_format(web_client):
     means = sorted(r["force_mean_n"] for r in rows)
     off = next(t for t in fig["data"] if t["name"] == "compensation off")
     assert len(means) == 2 and sorted(off["y"]) == pytest.approx(means)
-    page = client.get(f"/campaigns/{cid}").text  # the summary page links every format
+    page = client.get(f"/campaigns/{cid}/summary").text  # it links every format
     assert all(f"/figures/fig10?format={f}" in page for f in figures.FORMATS)
     bad = client.get(f"/api/v1/campaigns/{cid}/figures/fig10", params={"format": "gif"})
     assert bad.status_code == 422 and "format" in bad.text
