@@ -28,7 +28,13 @@ FILES = ("run.json", "robot.csv", "sensor.csv", "controller.csv")
 
 
 def make_bundle(
-    seed: int = 0, n: int = 200, m: int = 300, *, name: str = "run-a", controller: bool = True
+    seed: int = 0,
+    n: int = 200,
+    m: int = 300,
+    *,
+    name: str = "run-a",
+    controller: bool = True,
+    n_joints: int = 6,
 ) -> RunBundle:
     """A random but valid bundle: full-precision float64 data in every column."""
     rng = np.random.default_rng(seed)
@@ -45,9 +51,9 @@ def make_bundle(
         }
     return bundle_from_arrays(
         t_s=t,
-        q=rng.uniform(-6.2, 6.2, (n, 6)),
-        qd=rng.uniform(-3.4, 3.4, (n, 6)),
-        current=rng.uniform(-19.0, 19.0, (n, 6)),
+        q=rng.uniform(-6.2, 6.2, (n, n_joints)),
+        qd=rng.uniform(-3.4, 3.4, (n, n_joints)),
+        current=rng.uniform(-19.0, 19.0, (n, n_joints)),
         sensor_t_s=st,
         sensor_raw=rng.integers(0, 2**28, m),
         speed_deg_s=float(rng.uniform(0.5, 10)),
@@ -57,7 +63,7 @@ def make_bundle(
         stop_signal="filtered",
         median_window=40,
         cycle_s=0.008,
-        pose_deg=[0.0, -162.73, 55.77, -166.63, -90.0, 0.0],
+        pose_deg=[0.0, -162.73, 55.77, -166.63, -90.0, 0.0, 12.5, -30.0][:n_joints],
         rate_hz=250.0,
         force_fit=[float(rng.normal()), float(rng.normal())],
         deformation_fit=[float(rng.normal()), float(rng.normal())],
@@ -741,3 +747,64 @@ def test_an_archive_inflating_past_the_total_cap_is_refused(run_dir, tmp_path) -
     assert len(read_case(z, max_total_bytes=total)) == 1
     with pytest.raises(BundleError, match="inflate to more than"):
         read_case(z, max_total_bytes=total - 1)
+
+
+def test_an_arm_of_other_than_six_joints_round_trips_and_is_checked(tmp_path: Path) -> None:
+    """``run.json["n_joints"]`` (#11: a robot is not always a UR): a 7-joint arm's bundle has
+    its 22 joint columns, round-trips bit for bit, and is validated against its own count;
+    a 6-joint bundle's files do not change (no ``n_joints`` key)."""
+    b7 = make_bundle(3, n_joints=7)
+    assert b7.meta.n_joints == 7
+    assert {"actual_q_6", "actual_qd_6", "actual_current_6"} <= set(b7.robot_columns)
+    assert np.array_equal(b7.q_rad(6), b7.robot["actual_q_6"])
+    with pytest.raises(IndexError, match=r"joint must be 0\.\.6"):
+        b7.current_a(7)
+    out = write_bundle(b7, tmp_path / "seven")
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["n_joints"] == 7 and len(meta["pose_deg"]) == 7
+    assert_same(b7, read_bundle(out))
+    six = write_bundle(make_bundle(3), tmp_path / "six")
+    assert "n_joints" not in json.loads((six / "run.json").read_text())
+
+    # a stated count the columns do not have: the missing column is named
+    meta["n_joints"] = 8
+    meta["pose_deg"] = [*meta["pose_deg"], 0.0]
+    (out / "run.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="actual_q_7"):
+        read_bundle(out)
+    # pose_deg must have n_joints angles, and the count must be sane
+    meta["n_joints"] = 7
+    (out / "run.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="pose_deg"):
+        read_bundle(out)
+    for bad in (0, 17, 6.5, "7"):
+        meta["n_joints"] = bad
+        (out / "run.json").write_text(json.dumps(meta))
+        with pytest.raises(BundleError, match="n_joints"):
+            read_bundle(out)
+    with pytest.raises(ValueError, match=r"shape \(200, 7\)"):
+        bundle_from_arrays(**{**_arrays(b7), "qd": np.zeros((200, 6))})
+
+
+def _arrays(b: RunBundle) -> dict:
+    m = b.meta
+    j = m.n_joints
+    return {
+        "t_s": b.t_s,
+        "q": np.column_stack([b.q_rad(i) for i in range(j)]),
+        "qd": np.column_stack([b.qd_rad_s(i) for i in range(j)]),
+        "current": np.column_stack([b.current_a(i) for i in range(j)]),
+        "sensor_t_s": b.sensor_t_s,
+        "sensor_raw": b.sensor_raw,
+        "speed_deg_s": m.speed_deg_s,
+        "drift_ma_s": m.drift_ma_s,
+        "compensation": m.compensation,
+        "stop_current_a": m.stop_current_a,
+        "stop_signal": m.stop_signal,
+        "median_window": m.median_window,
+        "cycle_s": m.cycle_s,
+        "pose_deg": m.pose_deg,
+        "rate_hz": m.rate_hz,
+        "force_fit": m.force_fit,
+        "deformation_fit": m.deformation_fit,
+    }

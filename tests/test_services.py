@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pytest
 from huey import MemoryHuey
 from sqlalchemy import func, select
@@ -196,3 +197,25 @@ def test_requests_commit_their_row_before_they_enqueue(factory) -> None:
     assert len(enq.calls) == n
     after = _counts(factory)
     assert after["analyses"] == before["analyses"]
+
+
+def test_a_seven_joint_arms_bundle_is_imported_and_exported_as_it_was(factory, tmp_path) -> None:
+    """A bundle stating ``n_joints: 7`` goes into the store and comes back out bit for bit
+    (the analysis reads joint 0, the collision axis, as for a UR)."""
+    from app.bundles import read_bundle, write_bundle
+    from app.jobs.recordings import run_to_bundle
+    from tests.test_bundles_format import assert_same, make_bundle
+
+    seven = make_bundle(5, n_joints=7)
+    seven.robot["actual_q_0"] = np.linspace(-1.0, -0.9, seven.t_s.size)  # plausible motion
+    path = write_bundle(seven, tmp_path / "seven")
+    with factory() as s:
+        _campaign, (run,) = imports.import_bundles(
+            s, [read_bundle(path)], source_file="seven", name="7-joint arm"
+        )
+        assert {f"robot.actual_current_{j}" for j in range(7)} <= {
+            i.channel for i in repo.list_series(s, run.id)
+        }
+        back = run_to_bundle(s, repo.get_run(s, run.id))
+    assert back.meta.n_joints == 7
+    assert_same(read_bundle(path), back)

@@ -5,17 +5,19 @@ A *run* is a folder (or a zip of one) holding:
 ``run.json``
     ``{"format": "driftguard-run/1", "speed_deg_s", "drift_ma_s", "compensation",
     "stop_current_a", "stop_signal" ("measured" | "filtered"), "median_window", "cycle_s",
-    "pose_deg" (6 joint angles at start, °), "stop_time_s" (controller stop command, robot clock,
-    s; null if none), "sensor": {"rate_hz", "force_fit": [slope, intercept],
-    "deformation_fit": [slope, intercept]}, "body_region", "source", "notes"}``. The fits map
-    Δcounts = raw − raw at the run's first sensor sample to force (N) and deformation (mm).
-    Unknown keys, top level and inside ``sensor``, are kept on round trip. ``stop_time_s``,
-    ``body_region``, ``source`` and ``notes`` may be absent on read (null / ``""``); the writer
-    always writes every key.
+    "pose_deg" (J joint angles at start, °), "n_joints" (J, 1–16; optional, default 6: a UR),
+    "stop_time_s" (controller stop command, robot clock, s; null if none), "sensor":
+    {"rate_hz", "force_fit": [slope, intercept], "deformation_fit": [slope, intercept]},
+    "body_region", "source", "notes"}``. The fits map Δcounts = raw − raw at the run's first
+    sensor sample to force (N) and deformation (mm). Unknown keys, top level and inside
+    ``sensor``, are kept on round trip. ``n_joints``, ``stop_time_s``, ``body_region``,
+    ``source`` and ``notes`` may be absent on read (6 / null / ``""``); the writer writes every
+    key but ``n_joints``, which it writes only for an arm of other than 6 joints (a UR's files
+    are as they always were). Joint 0 is the collision axis the analyses read.
 ``robot.csv``
     UR RTDE ``record.py`` layout: space-delimited, a header of field names, at least
-    ``timestamp actual_q_0..5 actual_qd_0..5 actual_current_0..5``; other RTDE columns are
-    kept, in file order. SI units (s, rad, rad/s, A); the robot's own currents (no drift).
+    ``timestamp actual_q_0..J-1 actual_qd_0..J-1 actual_current_0..J-1`` (``0..5`` for a UR);
+    other RTDE columns are kept, in file order. SI units (s, rad, rad/s, A); the robot's own currents (no drift).
 ``sensor.csv``
     ``timestamp,raw``: raw FDC2214 counts (integers, ``0 ≤ raw < 2**28``), robot clock (s).
     Extra columns are kept (``RunBundle.sensor_extra``) and written after ``raw``.
@@ -53,20 +55,17 @@ from numpy.typing import ArrayLike
 from .validate import (
     CONTROLLER_FILE,
     CONTROLLER_REQUIRED,
-    CURRENT_COLUMNS,
     CURRENT_MAX_A,
     DEFAULT_MAX_BYTES,
     DRIFT_MAX_MA_S,
     FORMAT,
+    MAX_JOINTS,
     MEDIAN_WINDOW_MAX,
     META_FILE,
     N_JOINTS,
     POSE_MAX_DEG,
-    Q_COLUMNS,
-    QD_COLUMNS,
     RATE_MAX_HZ,
     ROBOT_FILE,
-    ROBOT_REQUIRED,
     SENSOR_FILE,
     SENSOR_REQUIRED,
     SPEED_MAX_DEG_S,
@@ -76,8 +75,12 @@ from .validate import (
     MetaChecker,
     check_columns,
     controller_rule,
+    current_columns,
     parse_json_object,
     parse_table,
+    q_columns,
+    qd_columns,
+    robot_required,
     robot_rule,
     sensor_rule,
 )
@@ -108,6 +111,7 @@ _META_KEYS = (
     "median_window",
     "cycle_s",
     "pose_deg",
+    "n_joints",
     "stop_time_s",
     "sensor",
     "body_region",
@@ -131,8 +135,11 @@ class RunMeta:
     """The contents of ``run.json``, typed. Field names are the JSON keys.
 
     ``rate_hz`` (Hz), ``force_fit`` ([N/count, N]) and ``deformation_fit`` ([mm/count, mm]) are
-    the ``sensor`` object's keys. ``extra``: unknown top-level keys; ``sensor_extra``: unknown
-    keys inside ``sensor``; both kept, in order, on round trip.
+    the ``sensor`` object's keys. ``n_joints``: the arm's joint count (``robot.csv`` has
+    ``actual_q_i``, ``actual_qd_i``, ``actual_current_i`` for i < n_joints and ``pose_deg``
+    n_joints angles; optional in ``run.json``, default 6 — a UR — and written only when it is
+    not 6, so a 6-joint bundle's files are as before). ``extra``: unknown top-level keys;
+    ``sensor_extra``: unknown keys inside ``sensor``; both kept, in order, on round trip.
     """
 
     speed_deg_s: float
@@ -147,6 +154,7 @@ class RunMeta:
     force_fit: tuple[float, float]
     deformation_fit: tuple[float, float]
     stop_time_s: float | None = None
+    n_joints: int = N_JOINTS
     body_region: str = ""
     source: str = ""
     notes: str = ""
@@ -187,16 +195,16 @@ class RunBundle:
         return self.robot[TIMESTAMP]
 
     def q_rad(self, joint: int = 0) -> np.ndarray:
-        """Actual position of ``joint`` (0–5), rad."""
-        return self.robot[Q_COLUMNS[_joint(joint)]]
+        """Actual position of ``joint`` (0 … ``meta.n_joints`` − 1), rad."""
+        return self.robot[f"actual_q_{_joint(joint, self.meta.n_joints)}"]
 
     def qd_rad_s(self, joint: int = 0) -> np.ndarray:
-        """Actual velocity of ``joint`` (0–5), rad/s."""
-        return self.robot[QD_COLUMNS[_joint(joint)]]
+        """Actual velocity of ``joint``, rad/s."""
+        return self.robot[f"actual_qd_{_joint(joint, self.meta.n_joints)}"]
 
     def current_a(self, joint: int = 0) -> np.ndarray:
-        """The robot's own current reading of ``joint`` (0–5), A (no injected drift)."""
-        return self.robot[CURRENT_COLUMNS[_joint(joint)]]
+        """The robot's own current reading of ``joint``, A (no injected drift)."""
+        return self.robot[f"actual_current_{_joint(joint, self.meta.n_joints)}"]
 
     def delta_counts(self) -> np.ndarray:
         """Δcounts = raw − raw at the first sensor sample, float64 (counts)."""
@@ -213,9 +221,9 @@ class RunBundle:
         return slope * self.delta_counts() + intercept
 
 
-def _joint(joint: int) -> int:
-    if not 0 <= joint < N_JOINTS:
-        raise IndexError(f"joint must be 0..{N_JOINTS - 1}, got {joint}")
+def _joint(joint: int, n_joints: int) -> int:
+    if not 0 <= joint < n_joints:
+        raise IndexError(f"joint must be 0..{n_joints - 1}, got {joint}")
     return joint
 
 
@@ -237,6 +245,7 @@ def meta_from_dict(
         raise c.fail("format", f"{fmt!r} is not {FORMAT!r}")
     sensor = c.mapping(c.require(obj, "sensor", "sensor"), "sensor")
     stop_time = obj.get("stop_time_s")
+    n_joints = c.integer(obj.get("n_joints", N_JOINTS), "n_joints", lo=1, hi=MAX_JOINTS)
     meta = RunMeta(
         format=FORMAT,
         speed_deg_s=c.number(
@@ -278,12 +287,13 @@ def meta_from_dict(
         pose_deg=c.numbers(
             c.require(obj, "pose_deg", "pose_deg"),
             "pose_deg",
-            N_JOINTS,
+            n_joints,
             lo=-POSE_MAX_DEG,
             hi=POSE_MAX_DEG,
             unit="°",
         ),
         stop_time_s=None if stop_time is None else c.number(stop_time, "stop_time_s", unit="s"),
+        n_joints=n_joints,
         rate_hz=c.number(
             c.require(sensor, "rate_hz", "sensor.rate_hz"),
             "sensor.rate_hz",
@@ -327,6 +337,7 @@ def meta_to_dict(meta: RunMeta) -> dict[str, Any]:
         "median_window": meta.median_window,
         "cycle_s": meta.cycle_s,
         "pose_deg": list(meta.pose_deg),
+        **({} if meta.n_joints == N_JOINTS else {"n_joints": meta.n_joints}),
         "stop_time_s": meta.stop_time_s,
         "sensor": sensor,
         "body_region": meta.body_region,
@@ -517,7 +528,7 @@ def _read_run(src: _Source, rel_dir: str, *, prefix: str = "") -> RunBundle:
         need(ROBOT_FILE),
         file=prefix + ROBOT_FILE,
         delimiter=None,
-        required=ROBOT_REQUIRED,
+        required=robot_required(meta.n_joints),
         rule_of=robot_rule,
         where=where,
     )
@@ -649,7 +660,13 @@ def validate_bundle(bundle: RunBundle) -> None:
     if raw.dtype.kind not in "iu":
         raise BundleError("sensor_raw must be an integer array", file=SENSOR_FILE, column="raw")
     tables: list[tuple[str, list[str], np.ndarray, Any, Sequence[str]]] = [
-        (ROBOT_FILE, list(bundle.robot_columns), _robot_matrix(bundle), robot_rule, ROBOT_REQUIRED)
+        (
+            ROBOT_FILE,
+            list(bundle.robot_columns),
+            _robot_matrix(bundle),
+            robot_rule,
+            robot_required(bundle.meta.n_joints),
+        )
     ]
     s_names, s_cols = _sensor_columns(bundle)
     tables.append((SENSOR_FILE, s_names, _stack(s_cols), sensor_rule, SENSOR_REQUIRED))
@@ -843,10 +860,10 @@ def _vec(x: ArrayLike, what: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-def _joints(x: ArrayLike, n: int, what: str) -> np.ndarray:
+def _joints(x: ArrayLike, n: int, n_joints: int, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
-    if a.shape != (n, N_JOINTS):
-        raise ValueError(f"{what} must have shape ({n}, {N_JOINTS}), got {a.shape}")
+    if a.shape != (n, n_joints):
+        raise ValueError(f"{what} must have shape ({n}, {n_joints}), got {a.shape}")
     return a
 
 
@@ -882,20 +899,28 @@ def bundle_from_arrays(
 ) -> RunBundle:
     """Build a :class:`RunBundle` from arrays (the simulator's exporter).
 
-    ``t_s`` (N,) s; ``q`` (N, 6) rad; ``qd`` (N, 6) rad/s; ``current`` (N, 6) A (the robot's
-    reading, no drift); ``sensor_t_s`` (M,) s on the robot clock; ``sensor_raw`` (M,) integer
-    counts (float input must be whole numbers). ``controller``: optional mapping with the
-    ``controller.csv`` columns (``timestamp`` s, ``current_meas_a`` A, ``current_filtered_a`` A,
-    ``v_pred_deg_s`` °/s, ``v_cmd_deg_s`` °/s; extra columns kept in order). ``robot_extra``:
-    further RTDE columns (N,), written after the required ones. The remaining keywords are the
-    ``run.json`` fields (see :class:`RunMeta`); ``extra``/``sensor_extra`` its unknown keys.
+    ``t_s`` (N,) s; ``q`` (N, J) rad; ``qd`` (N, J) rad/s; ``current`` (N, J) A (the robot's
+    reading, no drift) for an arm of J joints (J from ``q``'s shape; 6 for a UR, written as
+    ``run.json["n_joints"]`` otherwise; ``pose_deg`` has J angles); ``sensor_t_s`` (M,) s on the
+    robot clock; ``sensor_raw`` (M,) integer counts (float input must be whole numbers).
+    ``controller``: optional mapping with the ``controller.csv`` columns (``timestamp`` s,
+    ``current_meas_a`` A, ``current_filtered_a`` A, ``v_pred_deg_s`` °/s, ``v_cmd_deg_s`` °/s;
+    extra columns kept in order). ``robot_extra``: further RTDE columns (N,), written after the
+    required ones. The remaining keywords are the ``run.json`` fields (see :class:`RunMeta`);
+    ``extra``/``sensor_extra`` its unknown keys.
     ``validate`` (default) runs :func:`validate_bundle` and raises :class:`BundleError`.
     """
     t = _vec(t_s, "t_s")
     n = t.size
-    qm, qdm, im = _joints(q, n, "q"), _joints(qd, n, "qd"), _joints(current, n, "current")
+    q_in = np.asarray(q, dtype=np.float64)
+    n_joints = q_in.shape[1] if q_in.ndim == 2 else N_JOINTS
+    if not 1 <= n_joints <= MAX_JOINTS:
+        raise ValueError(f"q must have 1..{MAX_JOINTS} joint columns, got {n_joints}")
+    qm = _joints(q_in, n, n_joints, "q")
+    qdm, im = _joints(qd, n, n_joints, "qd"), _joints(current, n, n_joints, "current")
     robot: dict[str, np.ndarray] = {TIMESTAMP: t}
-    for mat, cols in ((qm, Q_COLUMNS), (qdm, QD_COLUMNS), (im, CURRENT_COLUMNS)):
+    cols_of = (q_columns(n_joints), qd_columns(n_joints), current_columns(n_joints))
+    for mat, cols in zip((qm, qdm, im), cols_of, strict=True):
         for j, c in enumerate(cols):
             robot[c] = np.ascontiguousarray(mat[:, j])
     for c, v in (robot_extra or {}).items():
@@ -926,6 +951,7 @@ def bundle_from_arrays(
         median_window=int(median_window),
         cycle_s=float(cycle_s),
         pose_deg=tuple(float(x) for x in pose_deg),
+        n_joints=n_joints,
         stop_time_s=None if stop_time_s is None else float(stop_time_s),
         rate_hz=float(rate_hz),
         force_fit=tuple(float(x) for x in force_fit),  # type: ignore[arg-type]

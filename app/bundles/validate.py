@@ -49,8 +49,10 @@ FORMAT = "driftguard-run/1"
 DEFAULT_MAX_BYTES = 512 * 1024 * 1024
 #: Minimum number of data rows in every CSV.
 MIN_ROWS = 2
-#: Number of UR joints.
+#: Joints of a bundle that does not state ``n_joints`` (a UR: the format's first arm).
 N_JOINTS = 6
+#: Most joints a bundle may state (``run.json["n_joints"]``).
+MAX_JOINTS = 16
 #: Exclusive upper bound of FDC2214 raw counts (28-bit).
 RAW_LIMIT = 2**28
 
@@ -73,10 +75,33 @@ CONTROLLER_FILE = "controller.csv"
 META_FILE = "run.json"
 
 TIMESTAMP = "timestamp"
-Q_COLUMNS = tuple(f"actual_q_{i}" for i in range(N_JOINTS))
-QD_COLUMNS = tuple(f"actual_qd_{i}" for i in range(N_JOINTS))
-CURRENT_COLUMNS = tuple(f"actual_current_{i}" for i in range(N_JOINTS))
-ROBOT_REQUIRED = (TIMESTAMP, *Q_COLUMNS, *QD_COLUMNS, *CURRENT_COLUMNS)
+
+
+def q_columns(n_joints: int = N_JOINTS) -> tuple[str, ...]:
+    """``robot.csv``'s joint position columns (rad) of an ``n_joints`` arm."""
+    return tuple(f"actual_q_{i}" for i in range(n_joints))
+
+
+def qd_columns(n_joints: int = N_JOINTS) -> tuple[str, ...]:
+    """``robot.csv``'s joint velocity columns (rad/s)."""
+    return tuple(f"actual_qd_{i}" for i in range(n_joints))
+
+
+def current_columns(n_joints: int = N_JOINTS) -> tuple[str, ...]:
+    """``robot.csv``'s joint current columns (A, the robot's own reading)."""
+    return tuple(f"actual_current_{i}" for i in range(n_joints))
+
+
+def robot_required(n_joints: int = N_JOINTS) -> tuple[str, ...]:
+    """Every column ``robot.csv`` must have for an ``n_joints`` arm."""
+    return (TIMESTAMP, *q_columns(n_joints), *qd_columns(n_joints), *current_columns(n_joints))
+
+
+Q_COLUMNS = q_columns()
+QD_COLUMNS = qd_columns()
+CURRENT_COLUMNS = current_columns()
+ROBOT_REQUIRED = robot_required()
+_JOINT_COLUMN = re.compile(r"actual_(q|qd|current)_(\d{1,2})")
 SENSOR_REQUIRED = (TIMESTAMP, "raw")
 CONTROLLER_REQUIRED = (
     TIMESTAMP,
@@ -176,14 +201,16 @@ _FINITE = ColumnRule()
 
 
 def robot_rule(name: str) -> ColumnRule:
-    """Rule of a ``robot.csv`` column (unknown RTDE columns: finite only)."""
-    if name in Q_COLUMNS:
+    """Rule of a ``robot.csv`` column (any joint's; unknown RTDE columns: finite only)."""
+    m = _JOINT_COLUMN.fullmatch(name)
+    if m is None or int(m.group(2)) >= MAX_JOINTS:
+        return _FINITE
+    kind = m.group(1)
+    if kind == "q":
         return ColumnRule(-Q_MAX_RAD, Q_MAX_RAD, unit="rad")
-    if name in QD_COLUMNS:
+    if kind == "qd":
         return ColumnRule(-QD_MAX_RAD_S, QD_MAX_RAD_S, unit="rad/s")
-    if name in CURRENT_COLUMNS:
-        return ColumnRule(-CURRENT_MAX_A, CURRENT_MAX_A, unit="A")
-    return _FINITE
+    return ColumnRule(-CURRENT_MAX_A, CURRENT_MAX_A, unit="A")
 
 
 def sensor_rule(name: str) -> ColumnRule:

@@ -35,7 +35,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.bundles import RunBundle, bundle_from_arrays, meta_from_dict, meta_to_dict
-from app.bundles.validate import CURRENT_COLUMNS, N_JOINTS, Q_COLUMNS, QD_COLUMNS, TIMESTAMP
+from app.bundles.validate import TIMESTAMP, current_columns, q_columns, qd_columns
 from app.core.calibration import DeviceCalibration, LinearFit
 from app.core.conditions import RunConditions
 from app.core.filters import causal_median
@@ -217,9 +217,10 @@ def run_to_bundle(session: Session, run: Run, *, body_region: str = "") -> RunBu
     pose_deg = list(run.conditions.get("pose_deg", PAPER_POSE_DEG))
     q_all = np.tile(np.asarray(deg_to_rad(np.asarray(pose_deg, float))), (n, 1))
     q_all[:, 0] = q
-    qd_all = np.zeros((n, N_JOINTS))
+    n_joints = len(pose_deg)  # the arm's joints (6 for a UR)
+    qd_all = np.zeros((n, n_joints))
     qd_all[:, 0] = _load(session, run.id, ROBOT_QD)[1]
-    i_all = np.zeros((n, N_JOINTS))
+    i_all = np.zeros((n, n_joints))
     i_all[:, 0] = _load(session, run.id, ROBOT_CURRENT)[1]
     st, raw = _load(session, run.id, SENSOR_RAW)
     cal = run_calibration(run)
@@ -303,8 +304,9 @@ def _stored_bundle(session: Session, run: Run, stored: Mapping[str, Any]) -> Run
 def bundle_channels(bundle: RunBundle) -> dict[str, ChannelData]:
     """Every column of a bundle as a channel (``<file>.<column>``, see the module docstring)."""
     t = np.asarray(bundle.t_s, dtype=np.float64)
-    units = {**dict.fromkeys(Q_COLUMNS, "rad"), **dict.fromkeys(QD_COLUMNS, "rad/s")}
-    units.update(dict.fromkeys(CURRENT_COLUMNS, "A"))
+    j = bundle.meta.n_joints
+    units = {**dict.fromkeys(q_columns(j), "rad"), **dict.fromkeys(qd_columns(j), "rad/s")}
+    units.update(dict.fromkeys(current_columns(j), "A"))
     out: dict[str, ChannelData] = {}
     for col in bundle.robot_columns:
         if col != TIMESTAMP:
