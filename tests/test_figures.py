@@ -107,6 +107,9 @@ def test_fig10_as_plotly_json_is_the_drawn_figure():
     assert np.allclose(off_f["error_y"]["array"], [1.0, 1.0 + 1 / 3, 2.0])
     assert (off_f["xaxis"], off_f["yaxis"], off_d["xaxis"]) == ("x", "y", "x2")
     assert off_d["y"] == [8.0, 9.0, 11.0] and off_f["marker"]["symbol"] == "circle"
+    # one legend entry per name: the second panel's trace is in the first one's group
+    assert (off_f["showlegend"], off_d["showlegend"]) == (True, False)
+    assert off_f["legendgroup"] == off_d["legendgroup"] == "compensation off"
     on_f = by_name["compensation on"][0]
     assert on_f["y"] == [40.0, 50.0, 70.0] and on_f["marker"]["symbol"] == "square"
     # the limit line (130 + 2 ≥ 0.6 × 160): across the drawn x range at 160 N, dashed

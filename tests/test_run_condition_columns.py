@@ -53,18 +53,19 @@ def test_every_written_run_has_columns_equal_to_its_typed_conditions(factory) ->
         row = s.get(RunRow, rid)
         s.refresh(row)
         assert (row.stop_current_a, row.phase) == (2.0, "main")
-        # a bad value is refused, naming the key, and nothing is written
-        with pytest.raises(ConditionsError, match=r"conditions\.hold_s"):
-            repo.update_run_conditions(s, rid, {"hold_s": -1.0})
+        # a column never refuses a write: an unusable value is NULL there, kept in the JSON
+        # (RunConditions.from_json is where it is named), the others still derived
+        repo.update_run_conditions(s, rid, {"hold_s": "long", "cycle_s": -1.0, "seed": 2**60 + 1})
         s.refresh(row)
-        assert row.hold_s == _typed(row.conditions)["hold_s"] and row.conditions["hold_s"] != -1.0
+        assert (row.hold_s, row.seed, row.stop_current_a) == (None, 2**60 + 1, 2.0)
+        assert row.conditions["hold_s"] == "long"
+        with pytest.raises(ConditionsError, match=r"conditions\.hold_s"):
+            RunConditions.from_json(row.conditions)
         spec = RunSpec(
-            speed_deg_s=8, drift_ma_s=0, compensation=False, conditions={"median_window": 0}
+            speed_deg_s=8, drift_ma_s=0, compensation=False, conditions={"median_window": 2.5}
         )
-        n = s.scalar(text("SELECT count(*) FROM runs"))
-        with pytest.raises(ConditionsError, match=r"conditions\.median_window"):
-            repo.create_runs(s, cid, [spec])
-        assert s.scalar(text("SELECT count(*) FROM runs")) == n
+        (made,) = repo.create_runs(s, cid, [spec])
+        assert s.get(RunRow, made.id).median_window is None
 
 
 def test_the_migration_fills_the_columns_from_the_json(tmp_path: Path) -> None:
@@ -73,7 +74,7 @@ def test_the_migration_fills_the_columns_from_the_json(tmp_path: Path) -> None:
     stored = [
         {"seed": 7, "phase": "evaluation", "stop_current_a": 1.6, "hold_s": 2.0},
         {},  # a recorded run that states nothing: the paper's rule
-        {"stop_signal": "filtered", "median_window": 25, "seed": 2**40},
+        {"stop_signal": "filtered", "median_window": 25, "seed": 2**60 + 1},  # exact
         {"stop_current_a": "high", "median_window": 2.5, "phase": ["x"]},  # bad: left NULL
     ]
     engine = make_engine(url)

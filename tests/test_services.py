@@ -219,3 +219,10 @@ def test_a_seven_joint_arms_bundle_is_imported_and_exported_as_it_was(factory, t
         back = run_to_bundle(s, repo.get_run(s, run.id))
     assert back.meta.n_joints == 7
     assert_same(read_bundle(path), back)
+    # the mismatch analysis models the UR10: it refuses the run, saying why, and stores nothing
+    enq = RecordingEnqueuer(factory)
+    with pytest.raises(mj.MismatchRequestError, match="7-joint arm"):
+        requests_.request_run_mismatch(enq, run.id)
+    with pytest.raises(mj.MismatchRequestError, match="7-joint arm"):
+        requests_.request_campaign_mismatch(enq, run.campaign_id)
+    assert enq.calls == [] and _counts(factory)["analyses"] == 0

@@ -17,7 +17,8 @@ A *run* is a folder (or a zip of one) holding:
 ``robot.csv``
     UR RTDE ``record.py`` layout: space-delimited, a header of field names, at least
     ``timestamp actual_q_0..J-1 actual_qd_0..J-1 actual_current_0..J-1`` (``0..5`` for a UR);
-    other RTDE columns are kept, in file order. SI units (s, rad, rad/s, A); the robot's own currents (no drift).
+    other RTDE columns are kept, in file order. SI units (s, rad, rad/s, A); the robot's own
+    currents (no drift).
 ``sensor.csv``
     ``timestamp,raw``: raw FDC2214 counts (integers, ``0 ≤ raw < 2**28``), robot clock (s).
     Extra columns are kept (``RunBundle.sensor_extra``) and written after ``raw``.
@@ -245,7 +246,8 @@ def meta_from_dict(
         raise c.fail("format", f"{fmt!r} is not {FORMAT!r}")
     sensor = c.mapping(c.require(obj, "sensor", "sensor"), "sensor")
     stop_time = obj.get("stop_time_s")
-    n_joints = c.integer(obj.get("n_joints", N_JOINTS), "n_joints", lo=1, hi=MAX_JOINTS)
+    stated = obj.get("n_joints")  # absent or null: a UR's 6
+    n_joints = N_JOINTS if stated is None else c.integer(stated, "n_joints", lo=1, hi=MAX_JOINTS)
     meta = RunMeta(
         format=FORMAT,
         speed_deg_s=c.number(

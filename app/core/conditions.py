@@ -71,6 +71,8 @@ def _integer(d: Mapping, key: str, default: int | None) -> int | None:
     v = d.get(key)
     if v is None:
         return default
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        return int(v)  # exact: a large seed is not rounded through a float
     if (
         isinstance(v, bool)
         or not isinstance(v, numbers.Real)

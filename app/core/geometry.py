@@ -15,6 +15,7 @@ from .kinematics import link_frames as _link_frames
 from .robots.ur10 import PAPER_POSE_DEG, UR10, UR10_LINKS
 
 __all__ = [
+    "MODELLED_JOINTS",
     "PAPER_POSE_DEG",
     "UR10_LINKS",
     "URLink",
@@ -22,6 +23,7 @@ __all__ = [
     "dh_transform",
     "joint1_inertia_kg_m2",
     "link_frames",
+    "unmodelled_arm",
 ]
 
 
@@ -43,3 +45,19 @@ def joint1_inertia_kg_m2(
 ) -> float:
     """Effective inertia J (kg·m²) of the arm (the UR10 by default) about the joint-1 axis."""
     return inertia_about_joint1_kg_m2(pose_deg, links)
+
+
+#: Joints of the arm the mismatch replay models: the UR10, whose lever arm and joint-1 inertia
+#: it reads from the recording's 6-joint pose.
+MODELLED_JOINTS = 6
+
+
+def unmodelled_arm(n_joints: int) -> str | None:
+    """Why a recording of an ``n_joints`` arm cannot be replayed (None: it can)."""
+    if n_joints == MODELLED_JOINTS:
+        return None
+    return (
+        f"the recording is of a {n_joints}-joint arm; the mismatch analysis's twin models the "
+        f"UR10 ({MODELLED_JOINTS} joints: its lever arm and joint-1 inertia come from the "
+        "6-joint pose)"
+    )

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.geometry import unmodelled_arm
 from app.jobs import campaigns as cj
 from app.jobs.recordings import run_to_bundle
 from app.storage import analyses
@@ -224,6 +225,24 @@ def campaign_done_runs(session, campaign_id: int) -> list[Run]:
     return [r for r in cj.latest_attempts(cj.all_runs(session, campaign_id)) if r.status == "done"]
 
 
+def run_joint_count(run: Run) -> int:
+    """The joints of the arm a stored run recorded (an imported bundle states them; a run
+    DriftGuard made has one pose angle per joint)."""
+    stored = run.conditions.get("bundle")
+    if isinstance(stored, Mapping) and isinstance(stored.get("meta"), Mapping):
+        stated = stored["meta"].get("n_joints")
+        return int(stated) if isinstance(stated, int) and not isinstance(stated, bool) else 6
+    pose = run.conditions.get("pose_deg")
+    return len(pose) if isinstance(pose, list | tuple) and pose else 6
+
+
+def check_modelled(runs: Sequence[Run]) -> None:
+    """Refuse (``not-analysable``) runs of an arm the analysis's twin does not model."""
+    for run in runs:
+        if (why := unmodelled_arm(run_joint_count(run))) is not None:
+            raise MismatchRequestError("not-analysable", "Arm not modelled", f"run {run.id}: {why}")
+
+
 def choose_runs(session, campaign_id: int, run_ids: Sequence[int] | None) -> list[int]:
     done = campaign_done_runs(session, campaign_id)
     if run_ids:
@@ -258,6 +277,8 @@ def choose_runs(session, campaign_id: int, run_ids: Sequence[int] | None) -> lis
             f"campaign {campaign_id}: {len(chosen)} done runs, at most {MAX_RUNS} per analysis; "
             "choose a subset with run_ids",
         )
+    by_id = {r.id: r for r in cj.all_runs(session, campaign_id)}
+    check_modelled([by_id[i] for i in chosen])
     return chosen
 
 

@@ -33,7 +33,7 @@ from scipy.signal import lfilter
 
 from ..bundles import RunBundle
 from ..core.effects import CONTACT_ORDER, LIBRARY, REPLAY_STAGES
-from ..core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2
+from ..core.geometry import contact_lever_arm_m, joint1_inertia_kg_m2, unmodelled_arm
 from ..core.params import PlantParams
 from ..core.physics import friction_torque_nm
 from ..core.units import deg_to_rad
@@ -94,12 +94,15 @@ class RunData:
 
 
 def run_data_from_bundle(bundle: RunBundle, *, baseline_window_s: float = 0.5) -> RunData:
-    """Extract joint 1 and the sensor from a ``driftguard-run/1`` bundle.
+    """Extract joint 1 and the sensor from a ``driftguard-run/1`` bundle (a 6-joint UR10's:
+    raises ValueError for another arm, :func:`unmodelled_arm`).
 
     The sensor's unloaded baseline is the median of the first ``baseline_window_s`` of Δcounts
     (before any contact; the bundles' approach lasts longer than that).
     """
     m = bundle.meta
+    if (why := unmodelled_arm(m.n_joints)) is not None:
+        raise ValueError(f"{bundle.name}: {why}")
     t0 = float(bundle.t_s[0])
     t = bundle.t_s - t0
     st = bundle.sensor_t_s - t0

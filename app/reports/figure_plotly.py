@@ -131,14 +131,21 @@ def _line_trace(axes: _Axes, line: Line2D, label: str | None) -> dict[str, Any]:
     return trace
 
 
+def _vertical(bars: LineCollection) -> bool:
+    segs = bars.get_segments()
+    return bool(segs) and all(np.isclose(seg[0][0], seg[-1][0]) for seg in segs)
+
+
 def _error_array(axes: _Axes, trace: dict[str, Any], bars: LineCollection) -> list[float | None]:
-    """Symmetric y error per point from the drawn vertical bars (+err, matched by x)."""
+    """Half-height of the drawn vertical bar at each point (matched by x; null where none is
+    drawn or it is not finite). An asymmetric bar gives its upper half."""
     errs: list[float | None] = [None] * len(trace["x"])
     for seg in bars.get_segments():
         (x0, y0), (_, y1) = axes.to_data(bars, np.asarray(seg))
         for i, (x, y) in enumerate(zip(trace["x"], trace["y"], strict=True)):
             if x is not None and y is not None and math.isclose(x, x0, rel_tol=1e-9, abs_tol=1e-12):
-                errs[i] = abs(max(y0, y1) - y)
+                e = abs(max(y0, y1) - y)
+                errs[i] = float(e) if math.isfinite(e) else None
     return errs
 
 
@@ -147,7 +154,9 @@ def _fill_trace(axes: _Axes, artist: Any, label: str | None) -> dict[str, Any]:
         paths = artist.get_paths()
         face = artist.get_facecolor()
         face = face[0] if len(face) else "none"
-        xy = np.concatenate([axes.to_data(artist, p.vertices) for p in paths]) if paths else []
+        gap = np.full((1, 2), np.nan)  # a null between the polygons: each closes on its own
+        parts = [np.vstack([axes.to_data(artist, p.vertices), gap]) for p in paths]
+        xy = np.concatenate(parts)[:-1] if parts else np.empty((0, 2))
         alpha = artist.get_alpha()
     else:  # Rectangle / Polygon patch (axvspan, axhspan): its transform maps its unit path
         xy = axes.to_data(artist, artist.get_path().vertices)
@@ -243,7 +252,7 @@ def figure_to_plotly(fig: Figure) -> dict[str, Any]:
                 raise ValueError(f"figure_plotly: {type(container).__name__} is not supported")
             line, caps, bars = container.lines
             trace = _line_trace(axes, line, _shown_label(container.get_label()))
-            vertical = [b for b in bars if isinstance(b, LineCollection)]
+            vertical = [b for b in bars if isinstance(b, LineCollection) and _vertical(b)]
             if vertical:
                 trace["error_y"] = {
                     "type": "data",
@@ -286,8 +295,15 @@ def figure_to_plotly(fig: Figure) -> dict[str, Any]:
                     "showarrow": False,
                 }
             )
+    # one legend entry per name (a label repeated over panels is one entry, as matplotlib's
+    # figure legend and Plotly's legend groups show it): the first trace of a name shows it
+    named: set[str] = set()
+    for t in data:
+        if t.get("showlegend"):
+            t["legendgroup"] = t["name"]
+            t["showlegend"] = t["name"] not in named
+            named.add(t["name"])
     # a figure-level legend may name proxy entries drawn nowhere: legend-only traces
-    named = {t["name"] for t in data if t.get("showlegend")}
     for legend in fig.legends:
         for handle, text in zip(legend.legend_handles, legend.get_texts(), strict=False):
             name = text.get_text()
@@ -295,7 +311,7 @@ def figure_to_plotly(fig: Figure) -> dict[str, Any]:
                 continue
             proxy = _line_trace(all_axes[0], handle, name) if all_axes else None
             if proxy is not None:
-                proxy.update(x=[None], y=[None], hoverinfo="skip")
+                proxy.update(x=[None], y=[None], hoverinfo="skip", legendgroup=name)
                 data.append(proxy)
                 named.add(name)
     layout["showlegend"] = bool(named)

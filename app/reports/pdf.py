@@ -869,7 +869,7 @@ def _protocol(pdf: _Doc) -> None:
         ("Seed (simulated noise)", str(p.seed) if p.seed is not None else DASH),
     ]
     if p.pose_deg:
-        rows.append(("Robot pose (joints 1–6)", values(p.pose_deg, -1, "°")))
+        rows.append((f"Robot pose (joints 1–{len(p.pose_deg)})", values(p.pose_deg, -1, "°")))
     counts = ", ".join(f"{k} {v}" for k, v in p.run_counts.items() if v) or "none"
     rows.append(("Runs (latest attempts)", counts))
     if p.superseded_runs:

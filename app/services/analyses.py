@@ -71,6 +71,7 @@ def request_run_mismatch(enqueuer: Enqueuer, run_id: int) -> dict[str, Any]:
                     "Run not done",
                     f"run {run_id} is {run.status!r}; only a done run has a recording",
                 )
+            mj.check_modelled([run])
             if mj.in_progress(mj.run_analysis(session, run_id)):
                 raise _busy("run", run_id)
             mj.store_entry(session, "run", run_id, mj.queued_entry("run", [run_id]))

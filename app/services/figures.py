@@ -44,7 +44,12 @@ def campaign_figure(session: Session, campaign_id: int, name: str, fmt: str) -> 
         "allowable-drift": lambda: _allowable(runs, region.region_id, fmt),
         "fig9": lambda: _fig9(session, runs, region, fmt),
     }
-    return draw[name]()
+    try:
+        return draw[name]()
+    except FigureUnavailable:
+        raise
+    except (ValueError, FloatingPointError) as exc:  # data the figure cannot show: say so
+        raise FigureUnavailable(f"{name} cannot be drawn from these runs: {exc}") from exc
 
 
 def _fig10(runs, region, fmt: str) -> bytes:

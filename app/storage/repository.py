@@ -1,8 +1,10 @@
 """Explicit storage functions: every query the app needs lives here, not in web handlers.
 
-Transactions: each function that writes owns its transaction. It commits on success and rolls
-back on any error, so nothing is half-written (e.g. :func:`save_series` stores all channels or
-none). Pass a session with no pending changes of your own. Reads never commit.
+Transactions: each function that writes is one transaction (:func:`transaction`). Called on
+its own it commits on success and rolls back on any error, so nothing is half-written (e.g.
+:func:`save_series` stores all channels or none); called inside a use case's
+:func:`transaction` (:mod:`app.services`) it joins that one, which commits once at its end.
+Pass a session with no pending changes of your own. Reads never commit.
 
 Records returned are frozen dataclasses (:mod:`app.storage.records`), not ORM rows; the
 converters ``*_record`` below are the only place rows and records meet. Timestamps are float
@@ -25,7 +27,8 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.core.calibration import DeviceCalibration, check_plausible_slopes
-from app.core.conditions import RunConditions
+from app.core.conditions import HOLD_S
+from app.core.control import StopRule
 from app.storage import audit, series_codec
 from app.storage.errors import (
     IllegalTransitionError,
@@ -685,19 +688,34 @@ def delete_campaign(session: Session, campaign_id: int) -> None:
 _PHASE_CHARS = 32
 
 
+def _lenient(kind: str, value: Any, default: Any) -> Any:
+    """One column value from a conditions value: ``default`` when absent, None when unusable."""
+    if value is None:
+        return default
+    if kind == "text":
+        return value if isinstance(value, str) and len(value) <= _PHASE_CHARS else None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    if kind == "int":
+        if isinstance(value, int):  # exact, whatever its size
+            return value if abs(value) < MAX_ROW_ID else None
+        return int(value) if math.isfinite(value) and value == int(value) else None
+    return float(value) if math.isfinite(value) else None
+
+
 def condition_columns(conditions: Mapping[str, Any]) -> dict[str, Any]:
     """The run columns derived from a ``conditions`` object (migration 0005): the stop rule,
-    hold, seed and phase as :class:`~app.core.conditions.RunConditions` reads them (raises
-    :class:`~app.core.conditions.ConditionsError` naming a bad key)."""
-    c = RunConditions.from_json(conditions)
-    phase = c.phase if c.phase is not None and len(c.phase) <= _PHASE_CHARS else None
+    hold, seed and phase, each with :class:`~app.core.conditions.RunConditions`' default when
+    absent and NULL when its value is unusable — a column never refuses a write (the JSON is
+    the record; :meth:`RunConditions.from_json` is where a bad value is named)."""
+    rule = StopRule()
     return {
-        "stop_current_a": c.stop_current_a,
-        "stop_signal": c.stop_signal,
-        "median_window": c.median_window,
-        "hold_s": c.hold_s,
-        "seed": c.seed if c.seed is not None and abs(c.seed) < MAX_ROW_ID else None,
-        "phase": phase,
+        "stop_current_a": _lenient("float", conditions.get("stop_current_a"), rule.threshold_a),
+        "stop_signal": _lenient("text", conditions.get("stop_signal"), rule.signal),
+        "median_window": _lenient("int", conditions.get("median_window"), rule.median_window),
+        "hold_s": _lenient("float", conditions.get("hold_s"), HOLD_S),
+        "seed": _lenient("int", conditions.get("seed"), None),
+        "phase": _lenient("text", conditions.get("phase"), None),
     }
 
 

@@ -49,14 +49,18 @@ def _number(value: Any, default: float | None) -> float | None:
 
 
 def _integer(value: Any, default: int | None) -> int | None:
-    v = _number(value, None if default is None else float(default))
-    return None if v is None or v != int(v) or abs(v) >= 2**63 else int(v)
+    if value is None:
+        return default
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return int(value) if abs(int(value)) < 2**63 - 1 else None  # exact, whatever its size
+    v = _number(value, None)
+    return None if v is None or v != int(v) else int(v)
 
 
 def _text(value: Any, default: str | None) -> str | None:
     if value is None:
         return default
-    return value if isinstance(value, str) and len(value) <= 32 else None
+    return value if isinstance(value, str) and len(value) <= 32 else None  # as the repository
 
 
 def columns_of(conditions: Any) -> dict[str, Any]:
