@@ -279,6 +279,9 @@ def _mount_subcommands() -> None:
     register_web(app)
     register_accounts(app)
     app.command("mismatch")(mismatch_command)
+    from .perf.cli import perf_command
+
+    bench_app.command("perf")(perf_command)
     app.add_typer(bench_app, name="bench")
     from .verify_cli import verify_command
 

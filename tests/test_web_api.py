@@ -620,33 +620,50 @@ def test_every_timestamp_has_an_iso_8601_utc_companion(client: TestClient) -> No
                 assert key + "_utc" in props, f"{name}.{key} has no ISO 8601 companion"
 
 
-def test_plotly_is_sent_gzip_with_an_etag(client: TestClient) -> None:
-    """plotly.min.js (≈ 4.8 MB) goes compressed to a browser that accepts gzip, plain to one
-    that does not, and a revalidation with its ETag is a 304 without a body."""
+def test_plotly_is_the_basic_bundle_sent_brotli_or_gzip_with_an_etag(client: TestClient) -> None:
+    """/vendor/plotly.min.js is plotly.js's basic partial bundle (1.2 MB, the same plotly.js
+    version as the installed plotly package's full one, which /vendor/plotly-full.min.js
+    serves): brotli to a browser that accepts it, else gzip, else plain, and a revalidation
+    with its ETag is a 304 without a body."""
     import gzip
+    import re
     from importlib.resources import files
 
-    raw = (files("plotly") / "package_data" / "plotly.min.js").read_bytes()
+    import brotli
+
+    from app.web.app import STATIC_DIR
+
+    raw = (STATIC_DIR / "vendor" / "plotly-basic.min.js").read_bytes()
+    full = (files("plotly") / "package_data" / "plotly.min.js").read_bytes()
+    version = re.compile(rb"plotly\.js[^\n]* v(\d+\.\d+\.\d+)")
+    assert version.search(raw[:200]).group(1) == version.search(full[:200]).group(1)
+    assert len(raw) < 0.3 * len(full)
     stream = client.stream  # the raw bytes on the wire, not httpx's decoded ones
-    with stream("GET", "/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip"}) as r:
-        wire = b"".join(r.iter_raw())
-        headers = r.headers
-    assert headers["content-encoding"] == "gzip" and headers["vary"] == "Accept-Encoding"
-    assert gzip.decompress(wire) == raw and len(wire) < 0.4 * len(raw)
-    with stream("GET", "/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"}) as r:
-        plain = b"".join(r.iter_raw())
-        assert "content-encoding" not in r.headers
-    assert plain == raw
+
+    def wire(path: str, accept: str) -> tuple[bytes, dict]:
+        with stream("GET", path, headers={"Accept-Encoding": accept}) as r:
+            return b"".join(r.iter_raw()), dict(r.headers)
+
+    br, headers = wire("/vendor/plotly.min.js", "gzip, deflate, br")
+    assert headers["content-encoding"] == "br" and headers["vary"] == "Accept-Encoding"
+    assert brotli.decompress(br) == raw and len(br) < 0.3 * len(raw)
+    gz, gz_headers = wire("/vendor/plotly.min.js", "gzip")
+    assert gz_headers["content-encoding"] == "gzip" and gzip.decompress(gz) == raw
+    assert len(br) < len(gz)
+    plain, plain_headers = wire("/vendor/plotly.min.js", "identity")
+    assert plain == raw and "content-encoding" not in plain_headers
+    assert len({headers["etag"], gz_headers["etag"], plain_headers["etag"]}) == 3
     refused = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip;q=0"})
     assert "content-encoding" not in refused.headers
     again = client.get("/vendor/plotly.min.js", headers={"If-None-Match": headers["etag"]})
     assert again.status_code == 304 and again.content == b""
-    # one validator per coding; odd headers never fail the request
-    plain_tag = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "br"})
-    assert plain_tag.headers["etag"] != headers["etag"]
-    for header, zipped in (("gzip;q=abc", False), ("*;q=1, gzip;q=0", False), ("*", True),
-                           ("br, gzip;q=0.5", True)):  # fmt: skip
+    # odd headers never fail the request
+    for header, coding in (("gzip;q=abc", None), ("*;q=1, gzip;q=0, br;q=0", None),
+                           ("*", "br"), ("br;q=0, gzip;q=0.5", "gzip"),
+                           ("br, gzip;q=0.5", "br")):  # fmt: skip
         got = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": header})
-        assert got.status_code == 200 and ("content-encoding" in got.headers) == zipped, header
+        assert got.status_code == 200 and got.headers.get("content-encoding") == coding, header
     star = client.get("/vendor/plotly.min.js", headers={"If-None-Match": "*"})
     assert star.status_code == 304
+    whole, _ = wire("/vendor/plotly-full.min.js", "br")
+    assert brotli.decompress(whole) == full

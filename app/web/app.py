@@ -39,6 +39,7 @@ from app.web.pages import install_pages
 from app.web.problems import install_problem_handlers
 from app.web.routes import api_router
 from app.web.routes.assets import router as assets_router
+from app.web.routes.assets import warm as warm_assets
 from app.web.runtime import WebRuntime, make_runtime
 from app.web.security import install_security
 
@@ -117,6 +118,7 @@ def create_app(
     csrf = [Depends(csrf_protect)]
     app.include_router(api_router(), dependencies=csrf)
     app.include_router(assets_router)
+    warm_assets()  # compress plotly.js in the background: the first chart page finds it ready
     install_pages(app, dependencies=csrf)
     app.mount("/static", StaticFiles(directory=str(STATIC_DIR), check_dir=False), name="static")
     return app
