@@ -8,11 +8,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from app.cli import app as cli_app
 from app.perf import MEASURES, PENDING
-from app.perf.harness import AT_LEAST, AT_MOST, Measure, Target, not_built, run
+from app.perf.harness import (
+    AT_LEAST,
+    AT_MOST,
+    README_END,
+    README_START,
+    Measure,
+    Target,
+    not_built,
+    run,
+    update_readme,
+)
 
 
 def test_figures_are_judged_a_failing_measure_is_recorded_and_pending_ones_listed(
@@ -78,3 +89,17 @@ def test_bench_perf_runs_from_the_command_line(tmp_path: Path) -> None:
     assert doc["figures"]["cli_help_s"]["value"] > 0
     bad = CliRunner().invoke(cli_app, ["bench", "perf", "--out", str(tmp_path), "--only", "x"])
     assert bad.exit_code == 2 and "unknown measure" in bad.output
+
+
+def test_the_readme_block_is_replaced_and_nothing_else(tmp_path: Path) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\nbefore\n{README_START}\nold table\n{README_END}\nafter\n")
+    update_readme(readme, "| new | table |\n")
+    assert readme.read_text() == (
+        f"# x\n\nbefore\n{README_START}\n| new | table |\n{README_END}\nafter\n"
+    )
+    bare = tmp_path / "bare.md"
+    bare.write_text("no markers\n")
+    with pytest.raises(ValueError, match="no perf-table markers"):
+        update_readme(bare, "| t |")
+    assert bare.read_text() == "no markers\n"

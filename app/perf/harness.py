@@ -204,4 +204,32 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["AT_LEAST", "AT_MOST", "Figure", "Measure", "Target", "markdown", "not_built", "run"]
+#: The README block the table replaces (between these two lines, both kept).
+README_START = "<!-- perf table: written by driftguard bench perf --readme; do not edit -->"
+README_END = "<!-- end of perf table -->"
+
+
+def update_readme(readme: Path, table: str) -> None:
+    """Replace the block between :data:`README_START` and :data:`README_END` in ``readme``
+    with ``table`` (ValueError when the markers are missing: nothing is written)."""
+    text = Path(readme).read_text()
+    if README_START not in text or README_END not in text:
+        raise ValueError(f"{readme}: no perf-table markers ({README_START!r} … {README_END!r})")
+    head, rest = text.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    Path(readme).write_text(f"{head}{README_START}\n{table.rstrip()}\n{README_END}{tail}")
+
+
+__all__ = [
+    "AT_LEAST",
+    "AT_MOST",
+    "README_END",
+    "README_START",
+    "Figure",
+    "Measure",
+    "Target",
+    "markdown",
+    "not_built",
+    "run",
+    "update_readme",
+]
