@@ -130,7 +130,11 @@ def test_linked_sequences_of_requests_never_break_the_api(api, api_schema):
     headers = {"Authorization": f"Bearer {token}"}
     calls: list[tuple[str, str, int]] = []
 
-    class Machine(api_schema.as_state_machine()):
+    # the figure drawings (like report.pdf) are left out of the sequences: each draws with
+    # matplotlib, and the stateless test above already sends them generated requests
+    linked = api_schema.exclude(path_regex=r"/figures/")
+
+    class Machine(linked.as_state_machine()):
         def get_call_kwargs(self, case):
             return {"headers": headers}
 
