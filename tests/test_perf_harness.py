@@ -103,3 +103,20 @@ def test_the_readme_block_is_replaced_and_nothing_else(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no perf-table markers"):
         update_readme(bare, "| t |")
     assert bare.read_text() == "no markers\n"
+
+
+def test_starting_the_server_or_the_cli_loads_no_heavy_library() -> None:
+    """Server start and ``driftguard --help`` import neither torch (training), scipy.signal /
+    scipy.stats (analyses), matplotlib nor fpdf2 (figures and PDFs): each loads where it is
+    first used (#13 item 5: the server answers within seconds of its start)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, app.cli, app.web.app; app.web.app.create_app(embedded_workers=0); "
+        "print(sorted(m for m in ('torch', 'scipy.signal', 'scipy.stats', 'matplotlib', "
+        "'fpdf') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)  # fmt: skip
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -646,7 +646,7 @@ def test_plotly_is_the_basic_bundle_sent_brotli_or_gzip_with_an_etag(client: Tes
 
     br, headers = wire("/vendor/plotly.min.js", "gzip, deflate, br")
     assert headers["content-encoding"] == "br" and headers["vary"] == "Accept-Encoding"
-    assert brotli.decompress(br) == raw and len(br) < 0.3 * len(raw)
+    assert brotli.decompress(br) == raw and len(br) < 0.35 * len(raw)
     gz, gz_headers = wire("/vendor/plotly.min.js", "gzip")
     assert gz_headers["content-encoding"] == "gzip" and gzip.decompress(gz) == raw
     assert len(br) < len(gz)

@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import stats
 
 DEFAULT_CONFIDENCE = 0.95
 _MA_PER_A = 1000.0
@@ -214,6 +213,8 @@ def _ols(x: np.ndarray, y: np.ndarray) -> _OlsFit:
 def _prediction_half_width(fit: _OlsFit, x0, confidence: float):
     """Half-width of the two-sided prediction interval of one new observation at ``x0``
     (a force, N, or an array of them)."""
+    from scipy import stats  # ≈ 1 s to import: only where used
+
     t_crit = float(stats.t.ppf(0.5 + confidence / 2.0, df=fit.n - 2))
     leverage = 1.0 + 1.0 / fit.n + (np.asarray(x0, float) - fit.x_mean) ** 2 / fit.sxx
     half = t_crit * fit.residual_std * np.sqrt(leverage)

@@ -13,8 +13,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from scipy import stats
-
 #: Two-sided significance level of the per-condition test.
 ALPHA = 0.05
 
@@ -40,6 +38,8 @@ def welch(
 ) -> tuple[float, float, float] | None:
     """(t, degrees of freedom, two-sided p) of B − A, or None when not testable (a side with
     fewer than 2 runs, or no scatter on either)."""
+    from scipy import stats  # ≈ 1 s to import: only where used
+
     if n_a < 2 or n_b < 2:
         return None
     va, vb = sd_a**2 / n_a, sd_b**2 / n_b

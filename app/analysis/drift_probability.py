@@ -46,7 +46,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from ..core.control import DriftObserver, PIDGains, VelocityPredictor
 from ..core.params import PlantParams
@@ -255,6 +254,8 @@ def consistent_draws(twin: _Twin, cal: dict, theta_draws: np.ndarray, *, seed: i
     Σ_c (ȳ_c − μ_jc)² / (s²/n_c + σ_twin²/m) ≤ χ²_C(level). The linearised fit's t-distributed
     tails reach parameters the recordings rule out (e.g. 160 N without drift where the runs
     held 47 N); those are discarded rather than let them decide D*."""
+    from scipy import stats  # ≈ 1 s to import: only where used
+
     reps = cal["_keys"]
     m = CONSISTENCY_STREAMS
     g, c = len(theta_draws), len(reps)
@@ -291,6 +292,8 @@ def _exceedances(
     not shown that its stop protects). ``p_upper`` is the ``confidence`` quantile of p_j over
     the draws; ``above_limit``, ``not_stopped``, ``no_contact`` count runs (a stop before
     contact is safe and does not count)."""
+    from scipy import stats  # ≈ 1 s to import: only where used
+
     n = len(speed)
     drift = np.full(n, d_ma_s)
     f, stopped = twin.forces(draws, speed, drift, thr, filt, seed=seed, per_run_theta=True)

@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import safetensors
-import torch
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
@@ -46,6 +45,21 @@ from .velocity_net import (
     NumpyMLP,
     VelocityNet,
 )
+
+
+def _torch_version() -> str:
+    """torch's version without importing torch (the artefact is written by training, which
+    imported it already; reading the metadata costs nothing either way)."""
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    if "torch" in sys.modules:
+        return str(sys.modules["torch"].__version__)
+    try:
+        return version("torch")
+    except PackageNotFoundError:  # pragma: no cover - torch is a dependency
+        return "unknown"
+
 
 FORMAT = "driftguard-velocitynet/1"
 """Format string of the artefact's JSON document; anything else is rejected."""
@@ -164,7 +178,7 @@ def save_model(
         "training": metadata,
         "versions": {
             "driftguard": app.__version__,
-            "torch": torch.__version__,
+            "torch": _torch_version(),
             "numpy": np.__version__,
             "safetensors": safetensors.__version__,
         },

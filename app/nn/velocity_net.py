@@ -22,7 +22,6 @@ import numbers
 from typing import Any
 
 import numpy as np
-import torch
 
 INPUT_NAMES: tuple[str, ...] = ("t_s", "q_rad", "i_filt_a")
 """Feature order of ``X`` columns."""
@@ -397,6 +396,7 @@ class VelocityNet:
         x_std = _safe_std(X, x_mean)
         y_mean = float(y.mean())
         y_std = float(_safe_std(y[:, None], np.array([y_mean]))[0])
+        import torch  # training only: inference and every import of this module stay torch-free
 
         n_threads = torch.get_num_threads()
         torch.set_num_threads(1)  # tiny matmuls: threading only adds overhead (measured)
@@ -434,6 +434,8 @@ class VelocityNet:
         y_std: float,
     ) -> tuple[Any, ...]:
         """Full-batch L-BFGS (strong Wolfe) on standardised data; one ``step`` per iteration."""
+        import torch
+
         dt = torch.float64
         h = int(self.hidden_units)
         Z = torch.from_numpy((X - x_mean) / x_std)
@@ -566,6 +568,8 @@ class VelocityNet:
 
     def torch_forward(self, X: Any) -> np.ndarray:
         """Reference forward pass with torch (unfolded standardisation), for verification only."""
+        import torch
+
         self._check_fitted()
         X = _check_X(X, "X")
         with torch.no_grad():

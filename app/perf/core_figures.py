@@ -40,13 +40,8 @@ def twin_throughput(work: Path, n_runs: int = 10_000, duration_s: float = 5.0) -
         duration_s=duration_s,
     )
     plant = PlantParams(stiffness_a_n=rng.uniform(9.0, 12.0, n_runs))
-    simulate(
-        plant,
-        Conditions.paper_units(np.full(8, 4.0), np.zeros(8), duration_s=0.5),
-        seed=0,
-        predictor=mlp,
-        record=False,
-    )  # fmt: skip  (warm-up: imports, caches)
+    warm = Conditions.paper_units(np.full(8, 4.0), np.zeros(8), duration_s=0.5)
+    simulate(PlantParams(), warm, seed=0, predictor=mlp, record=False)  # imports, caches
     t0 = time.perf_counter()
     simulate(plant, cond, seed=0, predictor=mlp, record=False)
     wall = time.perf_counter() - t0

@@ -7,12 +7,23 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy.orm import Session
 
 from app.reports.data import ReportData
 from app.reports.gather import campaign_report_data, git_commit, run_report_data
-from app.reports.pdf import render_pdf
+
+
+def __getattr__(name: str) -> Any:
+    # the renderer (fpdf2, matplotlib: ≈ 1 s to import) loads when a PDF is first drawn, not
+    # when the web app or the CLI starts
+    if name == "render_pdf":
+        from app.reports.pdf import render_pdf
+
+        return render_pdf
+    raise AttributeError(f"module 'app.reports' has no attribute {name!r}")
+
 
 __all__ = [
     "ReportData",
@@ -45,6 +56,8 @@ def campaign_report_pdf(
         overlay_runs=overlay_runs,
         overlay_align=overlay_align,
     )
+    from app.reports.pdf import render_pdf
+
     return data, render_pdf(data)
 
 
@@ -52,5 +65,7 @@ def run_report_pdf(
     session: Session, run_id: int, *, generated_at: datetime | None = None
 ) -> tuple[ReportData, bytes]:
     """The run's report data and PDF bytes (NotFoundError for an unknown id)."""
+    from app.reports.pdf import render_pdf
+
     data = run_report_data(session, run_id, generated_at=generated_at)
     return data, render_pdf(data)

@@ -30,6 +30,7 @@ from matplotlib.lines import Line2D
 from app.analysis.iso15066 import BodyRegion
 from app.reports.data import Trace
 from app.reports.figure_plotly import figure_json
+from app.reports.formats import EXTENSIONS, FORMATS, MEDIA_TYPES  # noqa: F401 (re-exported)
 from app.vocabulary import label
 
 #: Printed width of a full-width figure, inches (the PDF's 180 mm text width).
@@ -67,18 +68,6 @@ _RC = {
 _LOCK = threading.Lock()
 
 
-#: Output formats of every figure function (``fmt=``): vector for the PDF, raster for files,
-#: Plotly figure JSON for a browser or a rig (:mod:`app.reports.figure_plotly`).
-FORMATS = ("svg", "png", "pdf", "plotly")
-#: File extension of each format.
-EXTENSIONS = {"svg": "svg", "png": "png", "pdf": "pdf", "plotly": "json"}
-#: Media type of each format.
-MEDIA_TYPES = {
-    "svg": "image/svg+xml",
-    "png": "image/png",
-    "pdf": "application/pdf",
-    "plotly": "application/json",
-}
 #: Raster resolution of ``fmt="png"``, dots per inch (at the printed size).
 PNG_DPI = 200
 

@@ -15,8 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.analysis.iso15066 import DEFAULT_REGION, get_region
 from app.jobs import campaigns as cj
-from app.reports import figures
-from app.reports.gather import representative_runs, trace_of
+from app.reports import formats
 from app.services import summaries
 from app.storage import repository as repo
 
@@ -30,12 +29,12 @@ class FigureUnavailable(ValueError):
 
 def campaign_figure(session: Session, campaign_id: int, name: str, fmt: str) -> bytes:
     """The campaign's figure ``name`` (:data:`CAMPAIGN_FIGURES`) as ``fmt``
-    (:data:`app.reports.figures.FORMATS`). NotFoundError for an unknown campaign; ValueError
+    (:data:`app.reports.formats.FORMATS`). NotFoundError for an unknown campaign; ValueError
     for an unknown name or format; :class:`FigureUnavailable` when there is nothing to draw."""
     if name not in CAMPAIGN_FIGURES:
         raise ValueError(f"figure must be one of {CAMPAIGN_FIGURES}, got {name!r}")
-    if fmt not in figures.FORMATS:
-        raise ValueError(f"format must be one of {figures.FORMATS}, got {fmt!r}")
+    if fmt not in formats.FORMATS:
+        raise ValueError(f"format must be one of {formats.FORMATS}, got {fmt!r}")
     campaign = repo.get_campaign(session, campaign_id)
     runs = cj.latest_attempts(cj.all_runs(session, campaign_id))
     region = get_region(campaign.body_region or DEFAULT_REGION)
@@ -53,6 +52,8 @@ def campaign_figure(session: Session, campaign_id: int, name: str, fmt: str) -> 
 
 
 def _fig10(runs, region, fmt: str) -> bytes:
+    from app.reports import figures  # matplotlib: loaded when a figure is first drawn
+
     rows = summaries.condition_table(runs, region.region_id)
     if not any(r.get("force_mean_n") is not None for r in rows):
         raise FigureUnavailable("no condition has a valid done run yet")
@@ -60,6 +61,8 @@ def _fig10(runs, region, fmt: str) -> bytes:
 
 
 def _allowable(runs, region_id: str, fmt: str) -> bytes:
+    from app.reports import figures
+
     try:
         result = summaries.allowable_drift(runs, region_id)
     except (ValueError, ZeroDivisionError, FloatingPointError) as exc:
@@ -68,6 +71,9 @@ def _allowable(runs, region_id: str, fmt: str) -> bytes:
 
 
 def _fig9(session: Session, runs, region, fmt: str) -> bytes:
+    from app.reports import figures
+    from app.reports.gather import representative_runs, trace_of
+
     traces = [t for t in (trace_of(session, r) for r in representative_runs(runs)) if t]
     if not traces:
         raise FigureUnavailable("no done run with a recording yet")

@@ -15,7 +15,6 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from scipy.signal import cont2discrete, lfilter
 
 from .base import (
     CandidateInfo,
@@ -117,6 +116,11 @@ def link_dynamics(
     ρ·J on the gear spring k = 1/compliance with damping ratio ζ, at every physics step:
     ë + 2ζω·ė + ω²·e = q̈_motor, ω² = k / (ρ·J), from rest; exact (zero-order hold) per
     ``dt_s`` step. The contact's own stiffness on the link (≪ k at small force) is left out."""
+    from scipy.signal import (  # scipy.signal costs ≈ 1 s to import: only where used
+        cont2discrete,
+        lfilter,
+    )
+
     rho = float(p["link_inertia_fraction"])
     comp = float(p["compliance_rad_per_nm"])
     n = qdd_motor.size

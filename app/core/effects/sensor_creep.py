@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .base import (
     HOLD_REF_S,
@@ -119,6 +118,8 @@ class SensorCreep(LibraryEffect):
 
     @staticmethod
     def replay_sensor(force_n, sensor_t_s, p):
+        from scipy.signal import lfilter  # scipy.signal costs ≈ 1 s to import: only where used
+
         dt_s = float(np.median(np.diff(sensor_t_s))) if sensor_t_s.size > 1 else 4e-3
         terms = [(p["beta"], p["tau_s"])]
         if "beta2" in p:

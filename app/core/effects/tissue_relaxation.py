@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .base import (
     HOLD_REF_S,
@@ -146,6 +145,8 @@ class TissueRelaxation(LibraryEffect):
 
     @staticmethod
     def replay_contact(force_n, x_m, p, dt_s):
+        from scipy.signal import lfilter  # scipy.signal costs ≈ 1 s to import: only where used
+
         df = np.diff(force_n, prepend=0.0)
         terms = [(p["g1"], p["tau_s"])]
         if "g2" in p:

@@ -4,9 +4,10 @@
 DriftGuard draws is a scatter trace; ``static/vendor/plotly-basic.min.js``, 1.2 MB, the same
 plotly.js version as the ``plotly`` Python package, see ``static/README.md``);
 ``/vendor/plotly-full.min.js`` is the full bundle of the installed ``plotly`` package (4.8 MB),
-for a page or a user that needs other trace types. Each is compressed once and kept in memory —
-brotli (quality 11) and gzip (level 9) — and sent in the best coding the browser accepts
-(brotli, then gzip, else plain), with one strong ETag per coding so a revalidation costs a 304.
+for a page or a user that needs other trace types. Each is compressed once and kept in memory
+— brotli (quality 9) and gzip (level 9), ≈ 0.2 s of CPU — and sent in the best coding the
+browser accepts (brotli, then gzip, else plain), with one strong ETag per coding so a
+revalidation costs a 304.
 The compression is started in a background thread when the app is built (:func:`warm`), so the
 first page does not wait for it.
 """
@@ -52,7 +53,8 @@ def _encode(raw: bytes) -> Encoded:
     return Encoded(
         plain=raw,
         gzip=gzip.compress(raw, compresslevel=9, mtime=0),
-        br=brotli.compress(raw, quality=11, mode=brotli.MODE_TEXT),
+        # quality 9: 348 KiB in 0.14 s; 11 saves 28 KiB more for 2.2 s of CPU at start-up
+        br=brotli.compress(raw, quality=9, mode=brotli.MODE_TEXT),
         etag=f'"{digest}"',
     )
 

@@ -14,7 +14,8 @@ from fastapi.responses import Response
 from pydantic import Field
 
 from app.jobs import report as report_jobs
-from app.reports import campaign_report_pdf, figures, run_report_pdf
+from app.reports import campaign_report_pdf, run_report_pdf
+from app.reports import formats as figures
 from app.services import analyses as analysis_requests
 from app.services import figures as figure_service
 from app.services.compare import (
