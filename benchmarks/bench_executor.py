@@ -79,6 +79,42 @@ def bench(
     }
 
 
+#: Issue 13 item 4: the executor's jitter p99 may exceed the machine floor's by at most this (ms).
+JITTER_OVER_FLOOR_TARGET_MS = 0.1
+
+
+def against_floor(floor: dict | None, executor: dict) -> dict | None:
+    """The executor's figures as differences and ratios to the machine floor measured in the
+    same run (issue 13 item 4): jitter p99 − the floor's (target ≤ 0.1 ms), and misses per
+    minute beside the floor's stalls > 3 cycles per minute (a stall costs the executor every
+    state it holds back, so one floor stall can be several misses: both rates are given, and
+    ``misses_without_floor_stalls`` is true only when the executor missed while the floor
+    showed no stall at all)."""
+    if not floor:
+        return None
+    run_min = max(float(executor.get("run_s") or 0.0), 1e-9) / 60.0
+    floor_min = max(float(floor["duration_s"]), 1e-9) / 60.0
+    over = float(executor["jitter_p99_ms"]) - float(floor["jitter_p99_ms"])
+    misses = int(executor.get("deadline_misses", 0))
+    stalls = int(floor["gaps_over_3_periods"])
+    return {
+        "jitter_p99_executor_ms": executor["jitter_p99_ms"],
+        "jitter_p99_floor_ms": floor["jitter_p99_ms"],
+        "jitter_p99_over_floor_ms": round(over, 4),
+        "jitter_p99_ratio": round(
+            float(executor["jitter_p99_ms"]) / float(floor["jitter_p99_ms"]), 3
+        )
+        if float(floor["jitter_p99_ms"]) > 0
+        else None,
+        "jitter_target_met": over <= JITTER_OVER_FLOOR_TARGET_MS,
+        "misses_per_min": round(misses / run_min, 3),
+        "floor_stalls_over_3_cycles_per_min": round(stalls / floor_min, 3),
+        "misses_without_floor_stalls": bool(misses > 0 and stalls == 0),
+        "target": f"jitter p99 ≤ floor + {JITTER_OVER_FLOOR_TARGET_MS} ms; no miss the floor "
+        "does not also show",
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[1])
     ap.add_argument("--duration", type=float, default=600.0, help="run length, s")
@@ -107,6 +143,7 @@ def main() -> None:
         "cpu_latency_request_held": qos,
         "machine_floor": floor,
         "executor": executor,
+        "executor_vs_floor": against_floor(floor, executor),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

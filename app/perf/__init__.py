@@ -81,8 +81,9 @@ PENDING: tuple[Figure, ...] = (
     not_built("sweep_two_worker_speedup", "sweep, two workers ÷ one", "×",
               Target(1.8, AT_LEAST), f"`driftguard sweep` {_NB}"),
     not_built("executor_jitter_p99_over_floor_ms", "executor jitter p99 − machine floor", "ms",
-              Target(0.1, AT_MOST), "`benchmarks/bench_executor.py` measures both apart; "
-              "the ratio in one run is not built yet"),
+              Target(0.1, AT_MOST), "≥ 5 min per rate does not fit the harness's 10 minutes: "
+              "`benchmarks/bench_executor.py` gives it (executor_vs_floor in its JSON; "
+              "results/executor_vs_floor_*.json)"),
 )  # fmt: skip
 
 __all__ = ["MEASURES", "PENDING"]
