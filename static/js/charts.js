@@ -11,7 +11,10 @@
     blue: "#1f5fa8", orange: "#d9730d", green: "#2e7d32", red: "#c62828", grey: "#6b7280",
     purple: "#6a3d9a", teal: "#00838f", black: "#111827"
   };
-  var CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+  /* topojsonURL: plotly.js's built-in default names its CDN (geo maps only; none is drawn here):
+     point it at this server so no chart can ever ask the network */
+  var CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"],
+                 topojsonURL: "/vendor/topojson/" };
   var FONT = { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12, color: "#1f2937" };
 
   function baseLayout(extra) {

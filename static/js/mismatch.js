@@ -3,7 +3,10 @@
     "use strict";
     var PHASE_FILL = ["rgba(255,255,255,0)", "rgba(253,233,201,0.55)", "rgba(251,211,160,0.55)", "rgba(215,233,247,0.6)", "rgba(227,243,221,0.6)"];
     var PHASES = ["P1", "P2", "P3", "P4", "P5"];
-    var CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+    /* topojsonURL: plotly.js's built-in default names its CDN (geo maps only; none is drawn
+       here): point it at this server so no chart can ever ask the network */
+    var CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"],
+                   topojsonURL: "/vendor/topojson/" };
     var FONT = { family: "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", size: 12, color: "#1f2937" };
 
     function phaseShapes(bounds, yref) {

@@ -17,7 +17,7 @@ from app.storage import repository as repo
 from app.storage.models import RUN_STATUSES
 from app.web.deps import CurrentUser, JobsDep, PageDep, SessionDep
 from app.web.problems import ApiProblem
-from app.web.routes.runs import PhaseQuery, SeedQuery, StopSignalQuery
+from app.web.routes.runs import PhaseQuery, SeedQuery, StopSignalQuery, runs_page
 from app.web.routing import one_hop_router
 from app.web.schemas import (
     CampaignIn,
@@ -117,19 +117,7 @@ def campaign_runs(
 ) -> PageOut[RunOut]:
     """The campaign's runs in order (every attempt)."""
     repo.get_campaign(session, campaign_id)
-    p = repo.list_runs(
-        session,
-        campaign_id=campaign_id,
-        status=status_,
-        phase=phase,
-        stop_signal=stop_signal,
-        seed=seed,
-        limit=page.limit,
-        offset=page.offset,
-    )
-    return PageOut(
-        items=[RunOut.of(r) for r in p.items], total=p.total, limit=p.limit, offset=p.offset
-    )
+    return runs_page(session, page, campaign_id, status_, phase, stop_signal, seed)
 
 
 #: The verdict's force columns (N), as the verdict stores them.

@@ -45,10 +45,15 @@ def list_runs(
     seed: SeedQuery = None,
 ) -> PageOut[RunOut]:
     """Runs by campaign and index, optionally filtered (an unknown ``status`` is a 422)."""
+    return runs_page(session, page, campaign_id, status_, phase, stop_signal, seed)
+
+
+def runs_page(session, page, campaign_id, status, phase, stop_signal, seed) -> PageOut[RunOut]:
+    """One page of runs with the listing's filters (this route's and the campaign's)."""
     p = repo.list_runs(
         session,
         campaign_id=campaign_id,
-        status=status_,
+        status=status,
         phase=phase,
         stop_signal=stop_signal,
         seed=seed,
