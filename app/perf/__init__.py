@@ -1,14 +1,15 @@
 """``driftguard bench perf``: every performance figure in one process, beside its target.
 
 :data:`MEASURES` runs in order (:mod:`app.perf.core_figures`, :mod:`app.perf.service_figures`);
-:data:`PENDING` lists the figures whose capability is not built yet (issue 13: the MuJoCo side
-by side, sweeps, the executor against its machine), so the table says what is missing.
+:data:`PENDING` lists the figures whose capability is not built yet (issue 13: sweeps, the
+executor against its machine), so the table says what is missing.
 :func:`app.perf.harness.run` writes ``perf.json`` and ``perf.md``.
 """
 
 from __future__ import annotations
 
 from app.perf import core_figures as core
+from app.perf import mujoco_side
 from app.perf import service_figures as svc
 from app.perf.harness import AT_LEAST, AT_MOST, Figure, Measure, Target, not_built
 
@@ -21,6 +22,18 @@ MEASURES: tuple[Measure, ...] = (
          Target(5000, AT_LEAST, _I13)),
         ("twin_run_steps_per_s", "twin physics steps × runs per second", "steps/s", None),
         ("twin_10k_wall_s", "twin, 10,000 × 5 s runs", "s", Target(2.0, AT_MOST, _I13)),
+    )),
+    Measure("mujoco", mujoco_side.perf_figures, (
+        ("mujoco_looped_ratio", "twin ÷ MuJoCo looped (A: force law via qfrc_applied)", "×",
+         Target(150.0, AT_LEAST, _I13)),
+        ("mujoco_native_looped_ratio", "twin ÷ MuJoCo looped (B: native soft contact)", "×",
+         None),
+        ("mujoco_rollout_ratio", "twin ÷ mujoco.rollout, 2 threads (open loop)", "×",
+         Target(100.0, AT_LEAST, _I13)),
+        ("mujoco_rollout_1thread_ratio", "twin ÷ mujoco.rollout, 1 thread", "×", None),
+        ("mujoco_force_error_pct", "MuJoCo (A) steady-state force vs twin", "%",
+         Target(2.0, AT_MOST, _I13)),
+        ("mujoco_native_force_error_pct", "MuJoCo (B) steady-state force vs twin", "%", None),
     )),
     Measure("control", core.control_step, (
         ("control_step_p50_us", "controller step p50", "µs", None),
@@ -70,12 +83,6 @@ MEASURES: tuple[Measure, ...] = (
 
 _NB = "not built yet (issue 13)"
 PENDING: tuple[Figure, ...] = (
-    not_built("mujoco_looped_ratio", "twin ÷ MuJoCo looped (runs/s)", "×",
-              Target(150.0, AT_LEAST), f"MuJoCo side by side {_NB}"),
-    not_built("mujoco_rollout_ratio", "twin ÷ mujoco.rollout, 2 threads", "×",
-              Target(100.0, AT_LEAST), f"MuJoCo side by side {_NB}"),
-    not_built("mujoco_force_error_pct", "MuJoCo (A) steady-state force vs twin", "%",
-              Target(2.0, AT_MOST), f"MuJoCo side by side {_NB}"),
     not_built("sweep_100k_s", "sweep of 100,000 runs, in process", "s",
               Target(60.0, AT_MOST), f"`driftguard sweep` {_NB}"),
     not_built("sweep_two_worker_speedup", "sweep, two workers ÷ one", "×",
