@@ -135,8 +135,14 @@ class BatchedController:
         gains: PIDGains,
         predictor: VelocityPredictor | None,
         observer: DriftObserver | None = None,
+        filter_all: bool = True,
     ):
         self.n_runs = n_runs
+        #: False: the median filter runs only where its output is used (compensated runs and
+        #: runs stopping on the filtered reading, until they stop); elsewhere
+        #: ``current_filt_a`` is NaN. The twin's unrecorded sweeps set it; every decision is
+        #: the same either way.
+        self.filter_all = bool(filter_all)
         self.cycle_s = float(cycle_s)
         self.v_set = np.broadcast_to(np.asarray(speed_set_rad_s, float), (n_runs,)).copy()
         self.drift = np.broadcast_to(np.asarray(drift_a_per_s, float), (n_runs,)).copy()
@@ -172,7 +178,10 @@ class BatchedController:
         """
         meas = current_raw_a - self.drift * t_s
         corr = meas if self.observer is None else self._observe(t_s, meas, qd_rad_s)
-        filt = self.median.update(corr)
+        if self.filter_all:
+            filt = self.median.update(corr)
+        else:
+            filt = self.median.update(corr, rows=(self.comp | self.on_filtered) & ~self.stopped)
         signal = np.where(self.on_filtered, filt, corr)
         newly = (~self.stopped) & (signal > self.threshold)
         self.stop_time_s = np.where(newly, t_s, self.stop_time_s)

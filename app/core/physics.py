@@ -81,8 +81,10 @@ def motor_current_a(
 
 def servo_acceleration_rad_s2(qd_rad_s, qd_cmd_rad_s, time_constant_s, accel_limit_rad_s2):
     """Velocity servo: first-order lag τ_v towards the command, clipped to ±accel limit."""
-    return np.clip(
-        (qd_cmd_rad_s - qd_rad_s) / time_constant_s, -accel_limit_rad_s2, accel_limit_rad_s2
+    # minimum(maximum(…)) is np.clip's arithmetic without its per-call overhead
+    return np.minimum(
+        np.maximum((qd_cmd_rad_s - qd_rad_s) / time_constant_s, -accel_limit_rad_s2),
+        accel_limit_rad_s2,
     )
 
 

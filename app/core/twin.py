@@ -125,9 +125,13 @@ def simulate(
         raise ValueError(f"stream_ids has {len(ids)} entries for {n} runs")
     rngs = [np.random.default_rng([seed, i]) for i in ids]
     z_current = np.stack([g.standard_normal(n_cycles) for g in rngs])
-    z_sensor = np.stack([g.standard_normal(n_sensor) for g in rngs])
     i_noise = p.current_noise_a[:, None] * z_current
-    c_noise = p.sensor_noise_counts[:, None] * z_sensor
+    # the sensor's noise comes after the current's in each run's stream; an unrecorded batch
+    # keeps no sensor counts, so it draws none
+    c_noise = None
+    if record:
+        z_sensor = np.stack([g.standard_normal(n_sensor) for g in rngs])
+        c_noise = p.sensor_noise_counts[:, None] * z_sensor
 
     speed = np.broadcast_to(np.asarray(conditions.speed_rad_s, float), (n,))
     ctrl = BatchedController(
@@ -142,6 +146,7 @@ def simulate(
         gains=gains or PIDGains(),
         predictor=predictor,
         observer=observer,
+        filter_all=record,
     )
     stop_delay = np.broadcast_to(np.asarray(stack.stop_delay_s(), float), (n,))
 
@@ -152,11 +157,18 @@ def simulate(
     x_prev = np.zeros(n)
     v_cmd = speed.copy()
     has_effects = bool(stack)
+    no_force = np.zeros(n)
+    no_force.flags.writeable = False  # shared between steps: never written
 
     for k in range(n_steps):
         t = k * dt
         x = physics.indentation_m(q, p.contact_angle_rad, p.lever_arm_m)
-        force = physics.surrogate_force_n(x, p.stiffness_a_n, p.stiffness_b_per_m)
+        # before any run touches the surrogate every force is exactly 0: skip the exponential
+        force = (
+            physics.surrogate_force_n(x, p.stiffness_a_n, p.stiffness_b_per_m)
+            if x.any()
+            else no_force
+        )
         if has_effects:
             force = stack.contact_force_n(force, x, (x - x_prev) / dt, dt)
         x_prev = x
@@ -184,22 +196,20 @@ def simulate(
         braking = ctrl.stopped & (t >= ctrl.stop_time_s + stop_delay - 1e-12)
         if k % per_sensor == 0:
             f_sensor = stack.sensor_force_n(force, dt * per_sensor) if has_effects else force
-            counts = physics.sensor_counts(
-                f_sensor, p.sensor_baseline_counts, p.sensor_gain_counts_per_n
-            )
-            rec.sensor(
-                k // per_sensor,
-                t,
-                physics.quantise_counts(counts + c_noise[:, k // per_sensor]),
-                force,
-            )
-        qdd = np.where(
-            braking,
-            physics.braking_acceleration_rad_s2(qd, p.stop_decel_rad_s2, dt),
-            physics.servo_acceleration_rad_s2(
-                qd, v_cmd, p.servo_time_constant_s, p.servo_accel_limit_rad_s2
-            ),
+            raw = None
+            if c_noise is not None:
+                counts = physics.sensor_counts(
+                    f_sensor, p.sensor_baseline_counts, p.sensor_gain_counts_per_n
+                )
+                raw = physics.quantise_counts(counts + c_noise[:, k // per_sensor])
+            rec.sensor(k // per_sensor, t, raw, force)
+        qdd = physics.servo_acceleration_rad_s2(
+            qd, v_cmd, p.servo_time_constant_s, p.servo_accel_limit_rad_s2
         )
+        if braking.any():
+            qdd = np.where(
+                braking, physics.braking_acceleration_rad_s2(qd, p.stop_decel_rad_s2, dt), qdd
+            )
         qd = qd + qdd * dt
         q = q + qd * dt
 

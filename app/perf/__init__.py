@@ -18,8 +18,10 @@ _README = "README"
 
 MEASURES: tuple[Measure, ...] = (
     Measure("twin", core.twin_throughput, (
-        ("twin_runs_per_s", "twin throughput, 10,000 × 5 s runs, one batch", "runs/s",
-         Target(5000, AT_LEAST, _I13)),
+        ("twin_runs_per_s", "twin throughput, 10,000 × 5 s runs, one batch on 2 workers",
+         "runs/s", Target(5000, AT_LEAST, _I13)),
+        ("twin_runs_per_s_one_process", "twin throughput, the same batch in one process",
+         "runs/s", None),
         ("twin_run_steps_per_s", "twin physics steps × runs per second", "steps/s", None),
         ("twin_10k_wall_s", "twin, 10,000 × 5 s runs", "s", Target(2.0, AT_MOST, _I13)),
     )),

@@ -27,9 +27,12 @@ def _quick_net() -> Any:
 
 def twin_throughput(work: Path, n_runs: int = 10_000, duration_s: float = 5.0) -> dict[str, Any]:
     """``n_runs`` runs of ``duration_s`` (half compensated, drifts 0–90 mA/s, stiffness
-    varied) in one batched twin call: runs/s and run-steps/s (physics steps × runs / s)."""
+    varied) as one batch: on both cores (:class:`~app.core.twin_pool.TwinPool`, 2 workers,
+    started and warmed before the clock) and in one process, in the same run; runs/s and
+    run-steps/s (physics steps × runs / s)."""
     from app.core.params import PlantParams
     from app.core.twin import Conditions, simulate
+    from app.core.twin_pool import TwinPool
 
     mlp = _quick_net()
     rng = np.random.default_rng(1)
@@ -43,12 +46,33 @@ def twin_throughput(work: Path, n_runs: int = 10_000, duration_s: float = 5.0) -
     warm = Conditions.paper_units(np.full(8, 4.0), np.zeros(8), duration_s=0.5)
     simulate(PlantParams(), warm, seed=0, predictor=mlp, record=False)  # imports, caches
     t0 = time.perf_counter()
-    simulate(plant, cond, seed=0, predictor=mlp, record=False)
-    wall = time.perf_counter() - t0
+    one = simulate(plant, cond, seed=0, predictor=mlp, record=False)
+    wall_one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with TwinPool(2) as pool:
+        pool.warm()
+        start_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        both = pool.simulate(plant, cond, seed=0, predictor=mlp)
+        wall = time.perf_counter() - t0
+    same = all(
+        np.array_equal(getattr(one, k), getattr(both, k), equal_nan=True)
+        for k in ("stop_time_s", "final_force_true_n", "final_q_rad")
+    )
+    if not same:
+        raise RuntimeError("the 2-worker batch differs from the one-process batch")
     steps = duration_s / cond.physics_dt_s
     return {
         "twin_runs_per_s": n_runs / wall,
-        "twin_runs_per_s.reference": {"runs": n_runs, "run_s": duration_s, "wall_s": wall},
+        "twin_runs_per_s.reference": {
+            "runs": n_runs,
+            "run_s": duration_s,
+            "wall_s": wall,
+            "workers": 2,
+            "pool_start_s": start_s,
+            "bit_identical_to_one_process": same,
+        },
+        "twin_runs_per_s_one_process": n_runs / wall_one,
         "twin_run_steps_per_s": n_runs * steps / wall,
         "twin_10k_wall_s": wall * 10_000 / n_runs,
     }

@@ -338,9 +338,12 @@ def fit_native_contact(
     }
 
 
-def twin_runs(spec: RunSpec, n_runs: int, plant: PlantParams | None = None) -> dict[str, Any]:
+def twin_runs(
+    spec: RunSpec, n_runs: int, plant: PlantParams | None = None, pool: Any = None
+) -> dict[str, Any]:
     """The batched twin on ``n_runs`` runs of ``spec`` (streams 0…n−1, no effects, no
-    recording): wall time and per-run results."""
+    recording), in this process or split over ``pool`` (a
+    :class:`~app.core.twin_pool.TwinPool`): wall time and per-run results."""
     from app.core.twin import Conditions, simulate
 
     cond = Conditions(
@@ -353,7 +356,10 @@ def twin_runs(spec: RunSpec, n_runs: int, plant: PlantParams | None = None) -> d
         sensor_rate_hz=spec.sensor_rate_hz,
     )
     t0 = time.perf_counter()
-    res = simulate(plant or PlantParams(), cond, seed=spec.seed, record=False)
+    if pool is None:
+        res = simulate(plant or PlantParams(), cond, seed=spec.seed, record=False)
+    else:
+        res = pool.simulate(plant or PlantParams(), cond, seed=spec.seed)
     wall = time.perf_counter() - t0
     return {
         "wall_s": wall,
@@ -403,10 +409,21 @@ def side_by_side(
         "A": MujocoCollision(plant, "A"),
         "B": MujocoCollision(plant, "B", solref=fit["solref"], solimp=fit["solimp"]),
     }
+    from app.core.twin_pool import TwinPool
+
     twin_runs(RunSpec(duration_s=0.5), 8, plant)  # imports, caches
-    twin = twin_runs(spec, n_twin, plant)
+    one = twin_runs(spec, n_twin, plant)
+    with TwinPool(2) as pool:
+        pool.warm()
+        twin = twin_runs(spec, n_twin, plant, pool=pool)
     out: dict[str, Any] = {
-        "twin": {"runs": n_twin, "runs_per_s": twin["runs_per_s"], "wall_s": twin["wall_s"]},
+        "twin": {
+            "runs": n_twin,
+            "workers": 2,
+            "runs_per_s": twin["runs_per_s"],
+            "wall_s": twin["wall_s"],
+            "one_process_runs_per_s": one["runs_per_s"],
+        },
         "native_fit": {
             "solref": list(fit["solref"]),
             "solimp": list(fit["solimp"]),
@@ -463,13 +480,19 @@ def perf_figures(work: Any = None) -> dict[str, Any]:
     import mujoco
 
     sbs = side_by_side()
-    ref = {"mujoco": mujoco.__version__, "twin_runs_per_s": sbs["twin"]["runs_per_s"]}
+    ref = {
+        "mujoco": mujoco.__version__,
+        "twin_runs_per_s": sbs["twin"]["runs_per_s"],
+        "twin_workers": 2,
+        "twin_one_process_runs_per_s": sbs["twin"]["one_process_runs_per_s"],
+    }
     a, b = sbs["A"], sbs["B"]
     return {
         "mujoco_looped_ratio": a["ratio"],
         "mujoco_looped_ratio.reference": {**ref, "mujoco_a_runs_per_s": a["runs_per_s"]},
         "mujoco_looped_ratio.note": "MuJoCo A (force law through qfrc_applied), one run at a "
-        "time, the twin's controller in Python; same test: 4 °/s, 5 s, uncompensated",
+        "time, the twin's controller in Python; same test: 4 °/s, 5 s, uncompensated; the twin "
+        "on 2 workers",
         "mujoco_native_looped_ratio": b["ratio"],
         "mujoco_native_looped_ratio.reference": {**ref, "mujoco_b_runs_per_s": b["runs_per_s"]},
         "mujoco_rollout_ratio": sbs["rollout_2"]["ratio"],
