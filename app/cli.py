@@ -286,6 +286,9 @@ def _mount_subcommands() -> None:
     from .verify_cli import verify_command
 
     app.command("verify")(verify_command)
+    from .sweep_cli import sweep_command
+
+    app.command("sweep")(sweep_command)
 
 
 _mount_subcommands()

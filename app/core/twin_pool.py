@@ -2,7 +2,7 @@
 
 :func:`~app.core.twin.simulate` is numpy over runs in one thread; threads do not help (the
 per-step Python holds the GIL: 2 threads measured slower than 1). :class:`TwinPool` keeps
-worker processes, splits a batch's runs into contiguous shares, simulates each share in a worker
+worker processes, splits a batch's runs into interleaved shares, simulates each share in a worker
 with its runs' own noise streams (``stream_ids`` = their indices in the whole batch, so every
 run draws what it would draw in one call) and joins the per-run summaries. The joined result
 is bit-identical to the single call (``tests/test_twin_pool.py``).
@@ -104,7 +104,9 @@ class TwinPool:
             kwargs.pop("record", None)
             return simulate(plant, conditions, seed=seed, record=False, stream_ids=ids, **kwargs)
         kwargs.pop("record", None)
-        shares = np.array_split(np.arange(n), k)
+        # interleaved shares (runs i, i + k, …): a batch ordered by condition (cheap runs first,
+        # compensated ones after) still gives each worker the same mix
+        shares = [np.arange(i, n, k) for i in range(k)]
         jobs = [
             (take_runs(plant, s, n), take_runs(conditions, s, n), seed, ids[s].tolist(), kwargs)
             for s in shares
@@ -112,7 +114,10 @@ class TwinPool:
         parts = list(self._pool.map(_share, jobs))
 
         def cat(key: str) -> np.ndarray:
-            return np.concatenate([p[key] for p in parts])
+            out = np.empty(n, dtype=parts[0][key].dtype)
+            for idx, part in zip(shares, parts, strict=True):
+                out[idx] = part[key]
+            return out
 
         return BatchResult(
             t_s=parts[0]["t_s"],

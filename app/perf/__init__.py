@@ -1,7 +1,7 @@
 """``driftguard bench perf``: every performance figure in one process, beside its target.
 
 :data:`MEASURES` runs in order (:mod:`app.perf.core_figures`, :mod:`app.perf.service_figures`);
-:data:`PENDING` lists the figures whose capability is not built yet (issue 13: sweeps, the
+:data:`PENDING` lists the figures whose capability is not built yet (issue 13: the
 executor against its machine), so the table says what is missing.
 :func:`app.perf.harness.run` writes ``perf.json`` and ``perf.md``.
 """
@@ -36,6 +36,11 @@ MEASURES: tuple[Measure, ...] = (
         ("mujoco_force_error_pct", "MuJoCo (A) steady-state force vs twin", "%",
          Target(2.0, AT_MOST, _I13)),
         ("mujoco_native_force_error_pct", "MuJoCo (B) steady-state force vs twin", "%", None),
+    )),
+    Measure("sweep", core.sweep_figures, (
+        ("sweep_100k_s", "sweep of 100,000 runs, in process", "s", Target(60.0, AT_MOST, _I13)),
+        ("sweep_two_worker_speedup", "sweep, two workers ÷ one", "×",
+         Target(1.8, AT_LEAST, _I13)),
     )),
     Measure("control", core.control_step, (
         ("control_step_p50_us", "controller step p50", "µs", None),
@@ -83,12 +88,7 @@ MEASURES: tuple[Measure, ...] = (
     )),
 )  # fmt: skip
 
-_NB = "not built yet (issue 13)"
 PENDING: tuple[Figure, ...] = (
-    not_built("sweep_100k_s", "sweep of 100,000 runs, in process", "s",
-              Target(60.0, AT_MOST), f"`driftguard sweep` {_NB}"),
-    not_built("sweep_two_worker_speedup", "sweep, two workers ÷ one", "×",
-              Target(1.8, AT_LEAST), f"`driftguard sweep` {_NB}"),
     not_built("executor_jitter_p99_over_floor_ms", "executor jitter p99 − machine floor", "ms",
               Target(0.1, AT_MOST), "≥ 5 min per rate does not fit the harness's 10 minutes: "
               "`benchmarks/bench_executor.py` gives it (executor_vs_floor in its JSON; "

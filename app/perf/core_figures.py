@@ -152,4 +152,48 @@ def mismatch_per_case(work: Path, n_cases: int = 2, seed: int = 20261223) -> dic
     }
 
 
-__all__ = ["control_step", "mismatch_per_case", "net_training_cv", "twin_throughput"]
+def sweep_figures(work: Path, runs_per_point: int = 5556) -> dict[str, Any]:
+    """``driftguard sweep``'s engine on ≈ 100,000 runs (9 drift rates × 2 modes × 5,556, 6 s
+    each): in this process, then on 2 worker processes (started before the clock), checked
+    equal run for run."""
+    from app.analysis.sweep import SweepSpec, run_sweep
+    from app.core.twin_pool import TwinPool
+
+    spec = SweepSpec(runs_per_point=runs_per_point, seed=20261223)
+    t0 = time.perf_counter()
+    summary, one = run_sweep(spec)
+    wall_one = time.perf_counter() - t0
+    with TwinPool(2) as pool:
+        pool.warm()
+        t0 = time.perf_counter()
+        _, two = run_sweep(spec, pool=pool)
+        wall_two = time.perf_counter() - t0
+    if not np.array_equal(one["peak_force_n"], two["peak_force_n"]):
+        raise RuntimeError("the 2-worker sweep differs from the one-process sweep")
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "sweep.json").write_text(json.dumps(summary, indent=1))
+    d_star = summary["allowable_drift_ma_s_at_1pct"]
+    return {
+        "sweep_100k_s": wall_one * 100_000 / spec.n_runs,
+        "sweep_100k_s.reference": {
+            "runs": spec.n_runs,
+            "run_s": spec.duration_s,
+            "wall_s": wall_one,
+            "allowable_none_ma_s": d_star["none"],
+            "allowable_observer_ma_s": d_star["drift-observer"],
+        },
+        "sweep_100k_s.note": "one process; the drift observer's fit included",
+        "sweep_two_worker_speedup": wall_one / wall_two,
+        "sweep_two_worker_speedup.reference": {"wall_s": wall_two, "bit_identical": True},
+        "sweep_two_worker_speedup.note": "2 worker processes on this machine (TwinPool); the "
+        "Redis split across machines is not built",
+    }
+
+
+__all__ = [
+    "control_step",
+    "mismatch_per_case",
+    "net_training_cv",
+    "sweep_figures",
+    "twin_throughput",
+]
