@@ -68,9 +68,20 @@ def sweep_command(
         int, typer.Option("--workers", help="Worker processes on this machine (1: none).")
     ] = 1,
     chunk_runs: Annotated[int, typer.Option("--chunk-runs", help="Runs per chunk.")] = 20_000,
+    in_process: Annotated[
+        bool,
+        typer.Option(
+            "--in-process", help="Run here even when DRIFTGUARD_QUEUE_URL names a Redis queue."
+        ),
+    ] = False,
+    timeout_s: Annotated[
+        float, typer.Option("--timeout-s", help="Through the queue: give up waiting after this.")
+    ] = 3600.0,
 ) -> None:
     """Probability of exceeding the region's limit against drift rate, with and without
-    compensation, with 95 % confidence bands."""
+    compensation, with 95 % confidence bands. With DRIFTGUARD_QUEUE_URL on Redis the sweep is
+    stored, split into chunk tasks that every `driftguard worker` sharing the queue and the
+    database takes, and merged in the store (bit-identical to --in-process)."""
     from app.analysis.sweep import SweepSpec, run_sweep
 
     fields: dict = {}
@@ -100,8 +111,13 @@ def sweep_command(
         raise typer.BadParameter(str(exc), param_hint="the sweep spec") from None
     if workers < 1:
         raise typer.BadParameter(f"must be ≥ 1, got {workers}", param_hint="--workers")
+    if chunk_runs < 1:
+        raise typer.BadParameter(f"must be ≥ 1, got {chunk_runs}", param_hint="--chunk-runs")
     t0 = time.perf_counter()
-    if workers > 1:
+    queue = None if in_process else _redis_queue()
+    if queue is not None:
+        summary = _through_queue(spec, chunk_runs, timeout_s)
+    elif workers > 1:
         from app.core.twin_pool import TwinPool
 
         with TwinPool(workers) as pool:
@@ -109,7 +125,7 @@ def sweep_command(
     else:
         summary, _ = run_sweep(spec, chunk_runs=chunk_runs)
     summary["wall_s"] = time.perf_counter() - t0
-    summary["workers"] = workers
+    summary["workers"] = "queue" if queue is not None else workers
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "sweep.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2))
@@ -132,6 +148,36 @@ def sweep_command(
         if summary["allowable_is_lower_bound"][mode]:
             text = f"≥ {d:g} mA/s (the grid's top rate: a lower bound)"
         typer.echo(f"largest drift with P(exceed) ≤ 1 % at 95 % confidence, {mode}: {text}")
+
+
+def _redis_queue() -> str | None:
+    from app.settings import get_settings
+
+    url = get_settings().queue_url
+    return url if url and url.startswith(("redis://", "rediss://", "unix://")) else None
+
+
+def _through_queue(spec, chunk_runs: int, timeout_s: float) -> dict:
+    from app.jobs import sweeps
+    from app.jobs.queue import make_huey
+    from app.jobs.system import make_job_system
+    from app.settings import get_settings
+    from app.storage.db import make_engine, make_session_factory, upgrade_database
+
+    settings = get_settings()
+    upgrade_database(settings.database_url)
+    engine = make_engine(settings.database_url)
+    try:
+        system = make_job_system(make_huey(settings), make_session_factory(engine))
+        sweep_id = sweeps.submit(system, spec, chunk_runs=chunk_runs)
+        typer.echo(f"sweep {sweep_id}: {spec.n_runs:,} runs queued in chunks of {chunk_runs:,}")
+        info = sweeps.wait(system.session_factory, sweep_id, timeout_s=timeout_s)
+    finally:
+        engine.dispose()
+    if info["status"] != "done":
+        typer.echo(f"sweep {sweep_id} failed: {info['error']}", err=True)
+        raise typer.Exit(1)
+    return {**info["summary"], "sweep_id": sweep_id}
 
 
 __all__ = ["sweep_command"]

@@ -51,7 +51,7 @@ def test_postgres_schema_is_the_models(pg_url: str) -> None:
     engine = make_engine(pg_url)
     try:
         with engine.connect() as conn:
-            assert conn.scalar(text("SELECT version_num FROM alembic_version")) == "0005"
+            assert conn.scalar(text("SELECT version_num FROM alembic_version")) == "0006"
             ctx = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(ctx, Base.metadata) == []
             insp = inspect(conn)

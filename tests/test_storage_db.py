@@ -41,7 +41,7 @@ def test_upgrade_head_creates_all_tables(db_url: str, tmp_path: Path) -> None:
         names = set(inspect(engine).get_table_names())
         assert names >= TABLES | {"alembic_version"}
         with engine.connect() as conn:
-            assert conn.scalar(text("SELECT version_num FROM alembic_version")) == "0005"
+            assert conn.scalar(text("SELECT version_num FROM alembic_version")) == "0006"
     finally:
         engine.dispose()
     assert not (tmp_path / "data").exists()  # the settings' default DB was never touched

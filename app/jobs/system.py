@@ -14,6 +14,7 @@ task                       does
 ``mismatch_run(rid)``      :func:`app.jobs.mismatch.analyse_run`
 ``allowable_drift(cid)``   :func:`app.jobs.headline.compute_and_store` (D* per mode, at done)
 ``campaign_report(cid)``  :func:`app.jobs.report.render` (the campaign PDF, for the page)
+``sweep_chunk(sid, a)``    :func:`app.jobs.sweeps.run_chunk_task` (one chunk of a sweep)
 =========================  ===================================================================
 
 Use :meth:`JobSystem.enqueue_runs` etc. rather than the task handles.
@@ -52,6 +53,7 @@ class _Tasks:
     allowable_drift: Any = None
     breach_search: Any = None
     campaign_report: Any = None
+    sweep_chunk: Any = None
 
 
 @dataclass(frozen=True)
@@ -108,6 +110,10 @@ class JobSystem:
         """Queue the campaign's PDF report (its analyses row must be queued)."""
         self._tasks.campaign_report(int(campaign_id))
 
+    def enqueue_sweep_chunk(self, sweep_id: int, start: int) -> None:
+        """Queue the chunk of a stored sweep that starts at run ``start``."""
+        self._tasks.sweep_chunk(int(sweep_id), int(start))
+
     def enqueue_mismatch_run(self, run_id: int) -> None:
         """Queue the sim-vs-real mismatch analysis of one run (its entry must be queued)."""
         self._tasks.mismatch_run(int(run_id))
@@ -122,7 +128,7 @@ def make_job_system(
     headline_mc_runs: int = 2000,
 ) -> JobSystem:
     """Register the tasks on ``huey`` and return the :class:`JobSystem` (call once per huey)."""
-    from app.jobs import breach, headline, mismatch, report, runner, training
+    from app.jobs import breach, headline, mismatch, report, runner, sweeps, training
 
     system = JobSystem(
         huey=huey,
@@ -176,7 +182,12 @@ def make_job_system(
     def campaign_report(campaign_id: int) -> None:
         report.render(system, campaign_id)
 
+    @huey.task(name="driftguard.sweep_chunk", retries=0)
+    def sweep_chunk(sweep_id: int, start: int) -> None:
+        sweeps.run_chunk_task(system, sweep_id, start)
+
     tasks.mismatch_run = mismatch_run
     tasks.breach_search = breach_search
     tasks.campaign_report = campaign_report
+    tasks.sweep_chunk = sweep_chunk
     return system

@@ -339,3 +339,49 @@ class AnalysisRow(Base):
     queued_at: Mapped[float] = mapped_column(Double, default=_now_s)
     started_at: Mapped[float | None] = mapped_column(Double)
     finished_at: Mapped[float | None] = mapped_column(Double)
+
+
+#: Allowed values of ``sweeps.status`` and ``sweep_chunks.status``.
+SWEEP_STATUSES: tuple[str, ...] = ("queued", "running", "merging", "done", "failed")
+CHUNK_STATUSES: tuple[str, ...] = ("queued", "done", "failed")
+
+
+class SweepRow(Base):
+    """A sweep (:mod:`app.analysis.sweep`) split into chunks of runs as queue tasks: its spec,
+    state and, once every chunk is stored, the merged summary. The rows are the truth."""
+
+    __tablename__ = "sweeps"
+    __table_args__ = (CheckConstraint(_in_list("status", SWEEP_STATUSES), name="status"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    n_runs: Mapped[int] = mapped_column(Integer)
+    chunk_runs: Mapped[int] = mapped_column(Integer)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    error: Mapped[str | None] = mapped_column(Text)
+    queued_at: Mapped[float] = mapped_column(Double, default=_now_s)
+    finished_at: Mapped[float | None] = mapped_column(Double)
+
+
+class SweepChunkRow(Base):
+    """Runs ``start``…``stop − 1`` of a sweep: their peak force (N) and stop time (s, NaN: no
+    stop) as little-endian float64 bytes, exactly as computed."""
+
+    __tablename__ = "sweep_chunks"
+    __table_args__ = (
+        CheckConstraint(_in_list("status", CHUNK_STATUSES), name="status"),
+        UniqueConstraint("sweep_id", "start"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    sweep_id: Mapped[int] = mapped_column(ForeignKey("sweeps.id", ondelete="CASCADE"))
+    start: Mapped[int] = mapped_column(Integer)
+    stop: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    peak_force_n: Mapped[bytes | None] = mapped_column(LargeBinary)
+    stop_time_s: Mapped[bytes | None] = mapped_column(LargeBinary)
+    #: ``host:pid`` of the worker that computed it.
+    worker: Mapped[str | None] = mapped_column(String(128))
+    error: Mapped[str | None] = mapped_column(Text)
+    finished_at: Mapped[float | None] = mapped_column(Double)
