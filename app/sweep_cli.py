@@ -23,6 +23,7 @@ POINT_COLUMNS = (
     "runs",
     "exceedances",
     "no_stop",
+    "no_contact",
     "p_exceed",
     "ci95_low",
     "ci95_high",

@@ -118,7 +118,9 @@ def test_an_integer_beyond_64_bits_is_bad_input_not_a_crash(api):
             assert r.status_code in (404, 422), (url, r.status_code, r.text)
 
 
-STATEFUL_EXAMPLES = int(os.environ.get("DRIFTGUARD_API_STATEFUL_EXAMPLES", "40"))
+#: 60: with the sweeps' three operations, 40 sequences reached created resources only 8 times
+#: (the check below asks for 10); 60 reach them 20+ times
+STATEFUL_EXAMPLES = int(os.environ.get("DRIFTGUARD_API_STATEFUL_EXAMPLES", "60"))
 
 
 def test_linked_sequences_of_requests_never_break_the_api(api, api_schema):

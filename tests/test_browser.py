@@ -374,6 +374,30 @@ def test_filter_the_run_table_and_add_a_note(server: str, admin_password: str, p
     assert errors == [], errors
 
 
+def test_a_sweep_from_its_form_draws_its_curve(server: str, admin_password: str, page) -> None:
+    """Queue a small sweep from the page; the server's worker runs its chunk, the page then
+    draws P(exceed) against drift rate with both modes' bands."""
+    pg, errors = page
+    pg.goto(f"{server}/sweeps")
+    _sign_in(pg, admin_password)
+    pg.wait_for_url("**/sweeps")
+    pg.get_by_label("Drift rates (mA/s)").fill("0, 120, 240")
+    pg.get_by_label("Speeds (°/s)").fill("4, 6")
+    pg.get_by_label("Runs per point").fill("60")
+    pg.get_by_role("button", name="Queue sweep").click()
+    pg.wait_for_url(re.compile(r".*/sweeps/\d+$"))
+    deadline = time.monotonic() + 120
+    while pg.locator("#chart-sweep").count() == 0 and time.monotonic() < deadline:
+        time.sleep(1.0)
+        pg.reload()
+    pg.wait_for_selector("#chart-sweep .main-svg", timeout=30_000)
+    assert _traces(pg, "#chart-sweep") == 6  # per mode: band edges and the curve
+    assert pg.locator("#points tbody tr").count() == 6
+    assert "Largest drift rate" in pg.locator("#allowable").inner_text()
+    _shot(pg, "sweep")
+    assert errors == [], errors
+
+
 @pytest.mark.parametrize("width", [768, 390])
 def test_pages_fit_a_tablet_and_a_phone(server: str, admin_password: str, browser, width) -> None:
     """At 768 and 390 px no page is wider than the screen, the bar's links stay inside the
@@ -394,6 +418,7 @@ def test_pages_fit_a_tablet_and_a_phone(server: str, admin_password: str, browse
             ("campaign", f"{server}/campaigns/{cid}"),
             ("summary", str(STATE["summary"])),
             ("compare", f"{server}/compare/campaigns?a={cid}&b={cid}"),
+            ("sweeps", f"{server}/sweeps"),
         ):
             pg.goto(url)
             pg.wait_for_load_state("networkidle")

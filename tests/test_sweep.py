@@ -120,3 +120,18 @@ def test_the_command_writes_json_and_csv_and_refuses_bad_input(tmp_path: Path) -
     assert rows[0].startswith("compensation,drift_ma_s") and len(rows) == 3
     bad = CliRunner().invoke(cli_app, ["sweep", "--out", str(tmp_path), "--speeds", "4,50"])
     assert bad.exit_code == 2 and "speeds_deg_s" in bad.output
+
+
+def test_a_run_too_short_to_reach_the_surrogate_is_refused_and_types_are_checked() -> None:
+    with pytest.raises(ValueError, match=r"duration_s: 4 s is too short — at 2 °/s"):
+        SweepSpec(duration_s=4.0)
+    SweepSpec(speeds_deg_s=(4.0, 6.0), duration_s=4.0)  # 2.5 s to contact + 1 s: enough
+    for field, value in (("runs_per_point", 10.5), ("runs_per_point", "10"), ("seed", -1),
+                         ("drift_ma_s", 5), ("stiffness_a_n", (1.0, 2.0, 3.0)),
+                         ("stop_threshold_a", float("nan")), ("duration_s", float("inf")),
+                         ("preset", "ur5")):  # fmt: skip
+        with pytest.raises(ValueError, match=field):
+            SweepSpec(**{field: value})
+    half = run_chunk(SMALL, 0, 10, observer=observer_for(SMALL))
+    with pytest.raises(ValueError, match="outside the sweep"):
+        merge([(SMALL.n_runs - 5, half)], SMALL.n_runs)

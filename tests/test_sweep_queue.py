@@ -122,3 +122,53 @@ def test_a_failing_chunk_fails_the_sweep_with_the_reason(factory) -> None:
         info = store.get_sweep(s, sid)
     assert info["status"] == "failed" and "boom" in info["error"]
     assert info["chunks"] == {"queued": 2, "done": 0, "failed": 1}
+
+
+def test_a_sweep_over_rest_is_queued_merged_and_read_back(web_client) -> None:
+    from tests.auth_helpers import sign_in
+
+    sign_in(web_client)
+    body = {"drift_ma_s": [0, 200], "compensation": ["none"], "runs_per_point": 40, "seed": 9}
+    r = web_client.post("/api/v1/sweeps", json=body)
+    assert r.status_code == 202, r.text
+    url = r.headers["Location"]
+    got = web_client.get(url).json()  # the test app's queue runs tasks at once
+    assert got["status"] == "done" and got["chunks"]["done"] == 1
+    spec = SweepSpec(drift_ma_s=(0.0, 200.0), compensation=("none",), runs_per_point=40, seed=9)
+    summary, _ = run_sweep(spec)
+    assert got["points"] == json.loads(json.dumps(summary["points"]))
+    assert got["limit_n"] == 160.0
+    listed = web_client.get("/api/v1/sweeps").json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == got["id"]
+    bad = web_client.post("/api/v1/sweeps", json={**body, "region": "elbow"})
+    assert bad.status_code == 422 and "region" in bad.json()["detail"]
+    big = web_client.post("/api/v1/sweeps", json={**body, "runs_per_point": 100_000,
+                                                  "drift_ma_s": list(range(20))})  # fmt: skip
+    assert big.status_code == 422 and "at most 1,000,000" in big.json()["detail"]
+    extra = web_client.post("/api/v1/sweeps", json={**body, "runs": 5})
+    assert extra.status_code == 422
+    assert web_client.get("/api/v1/sweeps/999").status_code == 404
+
+
+def test_the_sweep_pages_queue_one_and_show_its_curve(web_client) -> None:
+    from tests.auth_helpers import sign_in
+
+    sign_in(web_client)
+    page = web_client.get("/sweeps")
+    assert page.status_code == 200 and "No sweep yet" in page.text
+    form = {"drift_ma_s": "0, 200", "speeds_deg_s": "4", "runs_per_point": "30",
+            "compensation": ["none", "drift-observer"], "seed": "4"}  # fmt: skip
+    r = web_client.post("/sweeps", data=form, follow_redirects=False)
+    assert r.status_code == 303, r.text
+    detail = web_client.get(r.headers["location"])
+    assert detail.status_code == 200
+    assert 'id="chart-sweep"' in detail.text and '"fn": "sweep"' in detail.text
+    assert detail.text.count("<tr><td>") == 4  # 2 drift rates × 2 modes
+    assert "Largest drift rate with P(exceed) ≤ 1 %" in detail.text
+    bad = web_client.post("/sweeps", data={**form, "speeds_deg_s": "4, 90"})
+    assert bad.status_code == 422 and "field-error" in bad.text
+    bad = web_client.post("/sweeps", data={**form, "runs_per_point": "x"})
+    assert bad.status_code == 422 and "numbers only" in bad.text
+    listed = web_client.get("/sweeps")
+    assert f'href="/sweeps/{r.headers["location"].rsplit("/", 1)[1]}"' in listed.text
+    assert web_client.get("/sweeps/4242").status_code == 404

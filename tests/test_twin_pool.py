@@ -109,3 +109,24 @@ def test_take_runs_keeps_scalars_and_indexes_per_run_arrays() -> None:
     assert sub.lever_arm_m == plant.lever_arm_m
     with pytest.raises(ValueError, match="workers"):
         TwinPool(0)
+
+
+def test_recorded_and_observer_compensated_batches_through_the_pool(pool) -> None:
+    from app.core.control import DriftObserver
+
+    plant, cond = _batch(30)
+    rec = pool.simulate(plant, cond, seed=4, record=True)
+    assert rec.sensor_raw is not None and rec.sensor_raw.shape[0] == 30  # recorded as asked
+    obs = DriftObserver(free_current_a=1.12, free_current_a_s_per_rad=1.3)
+    rng = np.random.default_rng(2)
+    comp = Conditions.paper_units(
+        np.full(40, 4.0), rng.choice([0.0, 90.0], 40), compensation=rng.random(40) < 0.5,
+        duration_s=4.0,
+    )  # fmt: skip
+    one = simulate(PlantParams(), comp, seed=6, observer=obs, record=False)
+    both = pool.simulate(PlantParams(), comp, seed=6, observer=obs)
+    for key in SUMMARIES:
+        assert np.array_equal(getattr(one, key), getattr(both, key), equal_nan=True), key
+    # the result's arrays are the caller's to write, even when no run touched the surrogate
+    short = simulate(PlantParams(), Conditions(speed_rad_s=0.07, duration_s=0.5), seed=0)
+    assert short.final_force_true_n.flags.writeable and short.final_force_true_n[0] == 0.0

@@ -58,30 +58,7 @@ class SweepSpec:
     notes: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        problems = []
-        if not self.drift_ma_s:
-            problems.append("drift_ma_s: give at least one drift rate")
-        if any(not math.isfinite(d) or d < 0 for d in self.drift_ma_s):
-            problems.append(f"drift_ma_s: rates must be finite and ≥ 0, got {self.drift_ma_s}")
-        bad = [c for c in self.compensation if c not in COMPENSATION_MODES]
-        if bad or not self.compensation:
-            problems.append(
-                f"compensation: {bad or 'none given'}; choose from {', '.join(COMPENSATION_MODES)}"
-            )
-        if self.runs_per_point < 1:
-            problems.append(f"runs_per_point must be ≥ 1, got {self.runs_per_point}")
-        if not self.speeds_deg_s or any(not 0 < s <= 30 for s in self.speeds_deg_s):
-            problems.append(f"speeds_deg_s: each in (0, 30] °/s, got {self.speeds_deg_s}")
-        for name in ("stiffness_a_n", "stiffness_b_per_m", "lever_arm_m"):
-            lo, hi = getattr(self, name)
-            if not (0 < lo <= hi and math.isfinite(hi)):
-                problems.append(f"{name}: need 0 < low ≤ high, got ({lo}, {hi})")
-        if self.duration_s <= 0:
-            problems.append(f"duration_s must be > 0, got {self.duration_s}")
-        try:
-            get_region(self.region)
-        except ValueError as exc:
-            problems.append(f"region: {exc}")
+        problems = _problems(self)
         if problems:
             raise ValueError("invalid sweep: " + "; ".join(problems))
 
@@ -109,6 +86,79 @@ class SweepSpec:
             raise ValueError(f"invalid sweep: unknown field(s) {', '.join(unknown)}")
         tuples = {k: tuple(v) for k, v in d.items() if isinstance(v, list)}
         return cls(**{**d, **tuples})
+
+
+#: Time after first contact a run needs to stop and brake (s): the stop comes ≈ 0.1–0.2 s after
+#: contact and braking at 0.5 rad/s² from ≤ 6 °/s takes ≤ 0.2 s.
+STOP_MARGIN_S = 1.0
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _numbers(v: Any) -> bool:
+    return isinstance(v, (tuple, list)) and all(_is_number(x) for x in v)
+
+
+def _problems(spec: SweepSpec) -> list[str]:
+    """Every problem of ``spec``, each naming its field."""
+    out: list[str] = []
+    if not _numbers(spec.drift_ma_s) or not spec.drift_ma_s:
+        out.append(f"drift_ma_s: a non-empty list of numbers (mA/s), got {spec.drift_ma_s!r}")
+    elif any(not math.isfinite(d) or d < 0 for d in spec.drift_ma_s):
+        out.append(f"drift_ma_s: rates must be finite and ≥ 0, got {spec.drift_ma_s}")
+    if not isinstance(spec.compensation, (tuple, list)) or not spec.compensation:
+        out.append(f"compensation: choose from {', '.join(COMPENSATION_MODES)}")
+    else:
+        bad = [c for c in spec.compensation if c not in COMPENSATION_MODES]
+        if bad:
+            out.append(f"compensation: {bad}; choose from {', '.join(COMPENSATION_MODES)}")
+    if not isinstance(spec.runs_per_point, (int, np.integer)) or isinstance(
+        spec.runs_per_point, bool
+    ):
+        out.append(f"runs_per_point: a whole number, got {spec.runs_per_point!r}")
+    elif spec.runs_per_point < 1:
+        out.append(f"runs_per_point must be ≥ 1, got {spec.runs_per_point}")
+    speeds_ok = _numbers(spec.speeds_deg_s) and spec.speeds_deg_s
+    if not speeds_ok or any(not 0 < v <= 30 for v in spec.speeds_deg_s):
+        out.append(
+            f"speeds_deg_s: a non-empty list, each in (0, 30] °/s, got {spec.speeds_deg_s!r}"
+        )
+        speeds_ok = False
+    for name in ("stiffness_a_n", "stiffness_b_per_m", "lever_arm_m"):
+        v = getattr(spec, name)
+        if not _numbers(v) or len(v) != 2:
+            out.append(f"{name}: a (low, high) pair of numbers, got {v!r}")
+        elif not (0 < v[0] <= v[1] and math.isfinite(v[1])):
+            out.append(f"{name}: need 0 < low ≤ high, finite, got ({v[0]}, {v[1]})")
+    if not _is_number(spec.stop_threshold_a) or not 0 < spec.stop_threshold_a < math.inf:
+        out.append(f"stop_threshold_a: a finite current > 0 A, got {spec.stop_threshold_a!r}")
+    if not _is_number(spec.duration_s) or not 0 < spec.duration_s <= 600:
+        out.append(f"duration_s: in (0, 600] s, got {spec.duration_s!r}")
+    elif speeds_ok:
+        from ..core.params import PlantParams as _P
+
+        reach_s = math.degrees(float(_P.preset("paper-fit").contact_angle_rad)) / min(
+            spec.speeds_deg_s
+        )
+        if spec.duration_s < reach_s + STOP_MARGIN_S:
+            out.append(
+                f"duration_s: {spec.duration_s:g} s is too short — at "
+                f"{min(spec.speeds_deg_s):g} °/s the surrogate is reached at {reach_s:.2f} s and "
+                f"a run needs ≥ {reach_s + STOP_MARGIN_S:.2f} s to stop and brake"
+            )
+    if not isinstance(spec.seed, (int, np.integer)) or isinstance(spec.seed, bool) or spec.seed < 0:
+        out.append(f"seed: a whole number ≥ 0, got {spec.seed!r}")
+    from ..core.params import BASELINE_PRESETS
+
+    if spec.preset not in BASELINE_PRESETS:
+        out.append(f"preset: {spec.preset!r}; choose from {', '.join(BASELINE_PRESETS)}")
+    try:
+        get_region(spec.region)
+    except ValueError as exc:
+        out.append(f"region: {exc}")
+    return out
 
 
 def draws(spec: SweepSpec) -> dict[str, np.ndarray]:
@@ -191,6 +241,10 @@ def merge(chunks: Sequence[tuple[int, dict[str, np.ndarray]]], n_runs: int) -> d
     seen = np.zeros(n_runs, int)
     for start, c in chunks:
         k = len(c["peak_force_n"])
+        if len(c["stop_time_s"]) != k:
+            raise ValueError(f"chunk at run {start}: peak and stop arrays differ in length")
+        if not 0 <= start <= n_runs - k:
+            raise ValueError(f"chunk at run {start} with {k} runs is outside the sweep's {n_runs}")
         peak[start : start + k] = c["peak_force_n"]
         stop[start : start + k] = c["stop_time_s"]
         seen[start : start + k] += 1
@@ -235,6 +289,7 @@ def summarise(spec: SweepSpec, runs: dict[str, np.ndarray]) -> dict[str, Any]:
                 "runs": R,
                 "exceedances": k,
                 "no_stop": int(no_stop[s].sum()),
+                "no_contact": int((peak[s] <= 0.0).sum()),
                 "p_exceed": k / R,
                 "ci95_low": lo,
                 "ci95_high": hi,

@@ -278,6 +278,6 @@ class _Recorder:
             sensor_raw=self.sensor_raw if self.record else None,
             force_true_n=self.force_true_n if self.record else None,
             peak_force_true_n=self.peak_force_n,
-            final_force_true_n=self.last_force_n,
+            final_force_true_n=np.array(self.last_force_n),  # may be the shared zeros
             **kw,
         )

@@ -4,8 +4,11 @@
 per-step Python holds the GIL: 2 threads measured slower than 1). :class:`TwinPool` keeps
 worker processes, splits a batch's runs into interleaved shares, simulates each share in a worker
 with its runs' own noise streams (``stream_ids`` = their indices in the whole batch, so every
-run draws what it would draw in one call) and joins the per-run summaries. The joined result
-is bit-identical to the single call (``tests/test_twin_pool.py``).
+run draws what it would draw in one call) and joins the per-run summaries. Without the velocity
+net the joined result is bit-identical to the single call (``tests/test_twin_pool.py``); with it,
+the net's BLAS matrix product can differ in the last bit with the number of rows it is given
+(seen on 117 of 452,000 rows), which can move a run's stop by a cycle in rare cases.
+The predictor (and observer) must be picklable.
 
 Only unrecorded batches without effects are split (sweeps keep summaries, not streams);
 anything else runs in this process.
@@ -61,7 +64,10 @@ class TwinPool:
     """
 
     def __init__(self, workers: int | None = None, *, min_runs_per_worker: int = 256):
-        self.workers = int(len(os.sched_getaffinity(0)) if workers is None else workers)
+        if workers is None:
+            cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+            workers = len(cpus) if cpus else (os.cpu_count() or 1)
+        self.workers = int(workers)
         if self.workers < 1:
             raise ValueError(f"workers must be ≥ 1, got {self.workers}")
         self.min_runs_per_worker = int(min_runs_per_worker)
@@ -93,17 +99,16 @@ class TwinPool:
         **kwargs: Any,
     ) -> BatchResult:
         """:func:`~app.core.twin.simulate` with ``record=False``, split over the workers.
-        ``kwargs`` (gains, predictor, observer, calibration) go to every share; ``effects`` or
-        ``record=True`` run in this process."""
+        ``kwargs`` (gains, predictor, observer, calibration) go to every share; ``effects``,
+        ``record=True`` or a small batch run in this process (recorded as asked)."""
         n = conditions.n_runs()
-        ids = np.arange(n) if stream_ids is None else np.asarray(list(stream_ids), int)
+        ids = np.arange(n) if stream_ids is None else np.asarray(list(stream_ids), dtype=object)
         if len(ids) != n:
             raise ValueError(f"stream_ids has {len(ids)} entries for {n} runs")
         k = min(self.workers, n // max(1, self.min_runs_per_worker))
-        if kwargs.get("effects") or kwargs.get("record") or k < 2:
-            kwargs.pop("record", None)
-            return simulate(plant, conditions, seed=seed, record=False, stream_ids=ids, **kwargs)
-        kwargs.pop("record", None)
+        record = bool(kwargs.pop("record", False))
+        if kwargs.get("effects") or record or k < 2:
+            return simulate(plant, conditions, seed=seed, record=record, stream_ids=ids, **kwargs)
         # interleaved shares (runs i, i + k, …): a batch ordered by condition (cheap runs first,
         # compensated ones after) still gives each worker the same mix
         shares = [np.arange(i, n, k) for i in range(k)]

@@ -28,6 +28,8 @@ MEASURES: tuple[Measure, ...] = (
     Measure("mujoco", mujoco_side.perf_figures, (
         ("mujoco_looped_ratio", "twin ÷ MuJoCo looped (A: force law via qfrc_applied)", "×",
          Target(150.0, AT_LEAST, _I13)),
+        ("mujoco_looped_ratio_one_process", "twin in one process ÷ MuJoCo looped (A)", "×",
+         None),
         ("mujoco_native_looped_ratio", "twin ÷ MuJoCo looped (B: native soft contact)", "×",
          None),
         ("mujoco_rollout_ratio", "twin ÷ mujoco.rollout, 2 threads (open loop)", "×",

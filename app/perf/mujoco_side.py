@@ -209,8 +209,11 @@ class MujocoCollision:
                 if not stopped:
                     v_cmd = float(out["v_cmd_rad_s"][0])
                     stopped = bool(ctrl.stopped[0])
-            if k % per_sensor == 0 and force > peak:
-                peak = force
+            if k % per_sensor == 0:
+                # B's force is MuJoCo's own contact force, not the force law at its angle
+                sensed = force if law else self.contact_normal_force_n()
+                if sensed > peak:
+                    peak = sensed
             if stopped:
                 a_ref = -math.copysign(min(a_stop, abs(v_ref) / dt), v_ref) if v_ref else 0.0
             else:
@@ -234,7 +237,7 @@ class MujocoCollision:
             final = self.contact_normal_force_n()
         return {
             "stop_time_s": float(ctrl.stop_time_s[0]),
-            "peak_force_n": max(peak, final),
+            "peak_force_n": peak,
             "final_force_n": final,
             "final_q_rad": q,
             "controls": controls,
@@ -455,6 +458,7 @@ def side_by_side(
             "runs": n_mujoco,
             "runs_per_s": n_mujoco / wall,
             "ratio": twin["runs_per_s"] / (n_mujoco / wall),
+            "runs_per_s_one_process_ratio": one["runs_per_s"] / (n_mujoco / wall),
             "final_force_n_mean": float(np.mean(finals)),
             "twin_final_force_n_mean": float(np.mean(tw_final)),
             "force_error_pct_median": float(np.median(err)),
@@ -493,6 +497,7 @@ def perf_figures(work: Any = None) -> dict[str, Any]:
         "mujoco_looped_ratio.note": "MuJoCo A (force law through qfrc_applied), one run at a "
         "time, the twin's controller in Python; same test: 4 °/s, 5 s, uncompensated; the twin "
         "on 2 workers",
+        "mujoco_looped_ratio_one_process": a["runs_per_s_one_process_ratio"],
         "mujoco_native_looped_ratio": b["ratio"],
         "mujoco_native_looped_ratio.reference": {**ref, "mujoco_b_runs_per_s": b["runs_per_s"]},
         "mujoco_rollout_ratio": sbs["rollout_2"]["ratio"],

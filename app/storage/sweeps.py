@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from app.storage.errors import NotFoundError
@@ -26,6 +26,7 @@ __all__ = [
     "fail_sweep",
     "finish_sweep",
     "get_sweep",
+    "list_sweeps",
     "load_chunks",
     "put_chunk",
 ]
@@ -88,6 +89,17 @@ def get_sweep(session: Session, sweep_id: int) -> dict[str, Any]:
         "queued_at": row.queued_at,
         "finished_at": row.finished_at,
     }
+
+
+def list_sweeps(
+    session: Session, *, limit: int = 50, offset: int = 0
+) -> tuple[list[dict[str, Any]], int]:
+    """Sweeps newest first (as :func:`get_sweep`), and how many there are."""
+    total = session.execute(select(func.count()).select_from(SweepRow)).scalar_one()
+    ids = session.execute(
+        select(SweepRow.id).order_by(SweepRow.id.desc()).limit(limit).offset(offset)
+    ).scalars()
+    return [get_sweep(session, i) for i in ids.all()], int(total)
 
 
 def put_chunk(

@@ -484,11 +484,42 @@
     });
   }
 
+  /* --- sweeps: P(exceed) against drift rate, one band per compensation mode ---------------- */
+
+  function sweep(el, s) {
+    var modes = [];
+    s.points.forEach(function (p) { if (modes.indexOf(p.compensation) < 0) { modes.push(p.compensation); } });
+    var palette = [COLORS.red, COLORS.blue, COLORS.green, COLORS.purple];
+    var traces = [];
+    modes.forEach(function (m, i) {
+      var ps = s.points.filter(function (p) { return p.compensation === m; });
+      var x = ps.map(function (p) { return p.drift_ma_s; });
+      var c = palette[i % palette.length];
+      traces.push({ type: "scatter", mode: "lines", x: x, y: ps.map(function (p) { return 100 * p.ci95_high; }), line: { width: 0 },
+        hoverinfo: "skip", showlegend: false, legendgroup: m });
+      traces.push({ type: "scatter", mode: "lines", x: x, y: ps.map(function (p) { return 100 * p.ci95_low; }), fill: "tonexty",
+        fillcolor: i === 0 ? "rgba(200,40,40,0.15)" : "rgba(31,95,168,0.15)", line: { width: 0 }, hoverinfo: "skip",
+        name: m + ": 95 % interval", legendgroup: m });
+      traces.push({ type: "scatter", mode: "lines+markers", x: x, y: ps.map(function (p) { return 100 * p.p_exceed; }),
+        name: m, legendgroup: m, line: { color: c, width: 2 }, marker: { color: c, size: 7 },
+        text: ps.map(function (p) { return p.exceedances + " of " + p.runs; }),
+        hovertemplate: "%{x} mA/s: %{y:.2f} % (%{text})<extra>" + m + "</extra>" });
+    });
+    var mark = hline(1.0, "1 %", COLORS.grey);
+    var layout = baseLayout({
+      height: 420, hovermode: "closest",
+      xaxis: { title: { text: "drift rate (mA/s)" } },
+      yaxis: { title: { text: "P(peak force > " + s.limit_n.toFixed(0) + " N or no stop) (%)" }, rangemode: "tozero" },
+      shapes: [mark.shape], annotations: [mark.annotation]
+    });
+    return Plotly.newPlot(el, traces, layout, CONFIG);
+  }
+
   function readJSON(id) {
     var el = document.getElementById(id);
     return el ? JSON.parse(el.textContent) : null;
   }
 
   window.DG = { runCharts: runCharts, fig10: fig10, fig9: fig9, allowable: allowable, cvCurve: cvCurve,
-                calibration: calibration, overlay: overlay, readJSON: readJSON };
+                calibration: calibration, overlay: overlay, sweep: sweep, readJSON: readJSON };
 })();

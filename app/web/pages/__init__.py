@@ -23,10 +23,22 @@ def pages_router() -> APIRouter:
         notes,
         reports,
         runs,
+        sweeps,
     )
 
     router = APIRouter(include_in_schema=False)
-    for module in (account, campaigns, runs, models, devices, mismatch, notes, compare, reports):
+    for module in (
+        account,
+        campaigns,
+        runs,
+        models,
+        devices,
+        mismatch,
+        notes,
+        compare,
+        reports,
+        sweeps,
+    ):
         router.include_router(module.router)
     return router
 

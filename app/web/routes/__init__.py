@@ -20,6 +20,7 @@ def api_router() -> APIRouter:
         reports,
         runs,
         series,
+        sweeps,
     )
 
     router = APIRouter(prefix="/api/v1")
@@ -36,6 +37,7 @@ def api_router() -> APIRouter:
         audit,
         notes,
         compare,
+        sweeps,
     ):
         router.include_router(module.router)
     return router
