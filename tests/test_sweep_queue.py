@@ -165,6 +165,7 @@ def test_the_sweep_pages_queue_one_and_show_its_curve(web_client) -> None:
     assert 'id="chart-sweep"' in detail.text and '"fn": "sweep"' in detail.text
     assert detail.text.count("<tr><td>") == 4  # 2 drift rates × 2 modes
     assert "Largest drift rate with P(exceed) ≤ 1 %" in detail.text
+    assert "<strong>without compensation</strong>:" in detail.text
     bad = web_client.post("/sweeps", data={**form, "speeds_deg_s": "4, 90"})
     assert bad.status_code == 422 and "field-error" in bad.text
     bad = web_client.post("/sweeps", data={**form, "runs_per_point": "x"})
