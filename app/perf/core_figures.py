@@ -191,7 +191,8 @@ def sweep_figures(work: Path, runs_per_point: int = 5556) -> dict[str, Any]:
         "sweep_two_worker_speedup": wall_one / wall_two,
         "sweep_two_worker_speedup.reference": {"wall_s": wall_two, "bit_identical": same},
         "sweep_two_worker_speedup.note": "2 worker processes on this machine (TwinPool); the "
-        "Redis split across machines is not built",
+        "split over `driftguard worker` processes on Redis is checked bit for bit "
+        "(tests/test_sweep_queue.py), not timed here",
     }
 
 
