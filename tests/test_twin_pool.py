@@ -130,3 +130,15 @@ def test_recorded_and_observer_compensated_batches_through_the_pool(pool) -> Non
     # the result's arrays are the caller's to write, even when no run touched the surrogate
     short = simulate(PlantParams(), Conditions(speed_rad_s=0.07, duration_s=0.5), seed=0)
     assert short.final_force_true_n.flags.writeable and short.final_force_true_n[0] == 0.0
+
+
+def test_a_predictor_that_cannot_be_pickled_runs_the_batch_here(pool) -> None:
+    plant, cond = _batch(40)
+    cond = Conditions(**{**cond.__dict__, "compensation": np.ones(40, bool)})
+
+    def predictor(t, q, i):
+        return np.full(np.shape(t), 0.07)
+
+    got = pool.simulate(plant, cond, seed=3, predictor=lambda t, q, i: predictor(t, q, i))
+    want = simulate(plant, cond, seed=3, predictor=predictor, record=False)
+    assert np.array_equal(got.final_force_true_n, want.final_force_true_n)

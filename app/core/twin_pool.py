@@ -8,7 +8,7 @@ run draws what it would draw in one call) and joins the per-run summaries. Witho
 net the joined result is bit-identical to the single call (``tests/test_twin_pool.py``); with it,
 the net's BLAS matrix product can differ in the last bit with the number of rows it is given
 (seen on 117 of 452,000 rows), which can move a run's stop by a cycle in rare cases.
-The predictor (and observer) must be picklable.
+A predictor that cannot be pickled (a lambda) runs the batch in this process.
 
 Only unrecorded batches without effects are split (sweeps keep summaries, not streams);
 anything else runs in this process.
@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
+import pickle
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -100,14 +101,15 @@ class TwinPool:
     ) -> BatchResult:
         """:func:`~app.core.twin.simulate` with ``record=False``, split over the workers.
         ``kwargs`` (gains, predictor, observer, calibration) go to every share; ``effects``,
-        ``record=True`` or a small batch run in this process (recorded as asked)."""
+        ``record=True``, a small batch or arguments that cannot be pickled run in this process
+        (recorded as asked)."""
         n = conditions.n_runs()
         ids = np.arange(n) if stream_ids is None else np.asarray(list(stream_ids), dtype=object)
         if len(ids) != n:
             raise ValueError(f"stream_ids has {len(ids)} entries for {n} runs")
         k = min(self.workers, n // max(1, self.min_runs_per_worker))
         record = bool(kwargs.pop("record", False))
-        if kwargs.get("effects") or record or k < 2:
+        if kwargs.get("effects") or record or k < 2 or not _picklable(kwargs):
             return simulate(plant, conditions, seed=seed, record=record, stream_ids=ids, **kwargs)
         # interleaved shares (runs i, i + k, …): a batch ordered by condition (cheap runs first,
         # compensated ones after) still gives each worker the same mix
@@ -140,6 +142,16 @@ class TwinPool:
             effects=[],
             seed=seed,
         )
+
+
+def _picklable(kwargs: dict[str, Any]) -> bool:
+    """Whether the shares' arguments can go to a worker (a lambda predictor cannot: the batch
+    then runs in this process)."""
+    try:
+        pickle.dumps(kwargs)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return False
+    return True
 
 
 def _plant() -> Any:
