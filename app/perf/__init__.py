@@ -1,8 +1,8 @@
 """``driftguard bench perf``: every performance figure in one process, beside its target.
 
 :data:`MEASURES` runs in order (:mod:`app.perf.core_figures`, :mod:`app.perf.service_figures`);
-:data:`PENDING` lists the figures whose capability is not built yet (issue 13: the
-executor against its machine), so the table says what is missing.
+:data:`PENDING` lists the figures whose capability is not built yet (none at
+present), so the table says what is missing.
 :func:`app.perf.harness.run` writes ``perf.json`` and ``perf.md``.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 from app.perf import core_figures as core
 from app.perf import mujoco_side
 from app.perf import service_figures as svc
-from app.perf.harness import AT_LEAST, AT_MOST, Figure, Measure, Target, not_built
+from app.perf.harness import AT_LEAST, AT_MOST, Figure, Measure, Target
 
 _I13 = "issue 13"
 _README = "README"
@@ -84,17 +84,17 @@ MEASURES: tuple[Measure, ...] = (
         ("paper_campaign_queue_s", "paper campaign through the queue (2 workers)", "s",
          Target(30.0, AT_MOST, _README)),
     )),
+    Measure("executor", core.executor_vs_floor, (
+        ("executor_jitter_p99_over_floor_ms", "executor jitter p99 − machine floor (read)", "ms",
+         Target(0.1, AT_MOST, _I13)),
+    )),
     Measure("mismatch", core.mismatch_per_case, (
         ("mismatch_cpu_s_per_case", "mismatch analysis per case (CPU)", "s",
          Target(10.0, AT_MOST, "issue 9")),
     )),
 )  # fmt: skip
 
-PENDING: tuple[Figure, ...] = (
-    not_built("executor_jitter_p99_over_floor_ms", "executor jitter p99 − machine floor", "ms",
-              Target(0.1, AT_MOST), "≥ 5 min per rate does not fit the harness's 10 minutes: "
-              "`benchmarks/bench_executor.py` gives it (executor_vs_floor in its JSON; "
-              "results/executor_vs_floor_*.json)"),
-)  # fmt: skip
+#: Figures whose capability is not built yet (``harness.not_built``): none at present.
+PENDING: tuple[Figure, ...] = ()
 
 __all__ = ["MEASURES", "PENDING"]

@@ -196,8 +196,35 @@ def sweep_figures(work: Path, runs_per_point: int = 5556) -> dict[str, Any]:
     }
 
 
+def executor_vs_floor(work: Path) -> dict[str, Any]:
+    """The real-time executor against its machine floor, read from ``benchmarks/bench_executor.py``
+    's committed runs (``benchmarks/results/executor_vs_floor_{500,125}hz.json``: ≥ 5 min per
+    rate, which the harness's 10 minutes cannot hold) — read, not measured in this run. The
+    figure is the larger jitter p99 − floor p99 of the two rates (ms)."""
+    results = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+    rates = {}
+    for hz in (500, 125):
+        path = results / f"executor_vs_floor_{hz}hz.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: run benchmarks/bench_executor.py")
+        rates[hz] = json.loads(path.read_text())["executor_vs_floor"]
+    worst = max(r["jitter_p99_over_floor_ms"] for r in rates.values())
+    ref = {
+        f"{hz}hz_{k}": r[k]
+        for hz, r in rates.items()
+        for k in ("jitter_p99_over_floor_ms", "misses_per_min", "misses_without_floor_stalls")
+    }
+    return {
+        "executor_jitter_p99_over_floor_ms": worst,
+        "executor_jitter_p99_over_floor_ms.reference": ref,
+        "executor_jitter_p99_over_floor_ms.note": "read from benchmarks/results/"
+        "executor_vs_floor_*.json (bench_executor.py, 5 min per rate), not measured in this run",
+    }
+
+
 __all__ = [
     "control_step",
+    "executor_vs_floor",
     "mismatch_per_case",
     "net_training_cv",
     "sweep_figures",
