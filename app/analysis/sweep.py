@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..core.control import DriftObserver
-from ..core.params import PlantParams
+from ..core.params import BASELINE_PRESETS, PlantParams
 from ..core.twin import Conditions, simulate
 from ..core.units import deg_to_rad, ma_per_s_to_a_per_s
 from .iso15066 import DEFAULT_REGION, get_region
@@ -137,11 +137,7 @@ def _problems(spec: SweepSpec) -> list[str]:
     if not _is_number(spec.duration_s) or not 0 < spec.duration_s <= 600:
         out.append(f"duration_s: in (0, 600] s, got {spec.duration_s!r}")
     elif speeds_ok:
-        from ..core.params import PlantParams as _P
-
-        reach_s = math.degrees(float(_P.preset("paper-fit").contact_angle_rad)) / min(
-            spec.speeds_deg_s
-        )
+        reach_s = math.degrees(float(PlantParams().contact_angle_rad)) / min(spec.speeds_deg_s)
         if spec.duration_s < reach_s + STOP_MARGIN_S:
             out.append(
                 f"duration_s: {spec.duration_s:g} s is too short — at "
@@ -150,8 +146,6 @@ def _problems(spec: SweepSpec) -> list[str]:
             )
     if not isinstance(spec.seed, (int, np.integer)) or isinstance(spec.seed, bool) or spec.seed < 0:
         out.append(f"seed: a whole number ≥ 0, got {spec.seed!r}")
-    from ..core.params import BASELINE_PRESETS
-
     if spec.preset not in BASELINE_PRESETS:
         out.append(f"preset: {spec.preset!r}; choose from {', '.join(BASELINE_PRESETS)}")
     try:

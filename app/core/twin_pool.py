@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .params import PlantParams
 from .recording import BatchResult
 from .twin import Conditions, simulate
 
@@ -88,7 +89,7 @@ class TwinPool:
     def warm(self) -> None:
         """Start every worker and import the twin there (the first batch then pays nothing)."""
         small = Conditions(speed_rad_s=0.07, duration_s=0.05)
-        list(self._pool.map(_share, [(_plant(), small, 0, [0], {})] * self.workers))
+        list(self._pool.map(_share, [(PlantParams(), small, 0, [0], {})] * self.workers))
 
     def simulate(
         self,
@@ -152,12 +153,6 @@ def _picklable(kwargs: dict[str, Any]) -> bool:
     except (pickle.PicklingError, TypeError, AttributeError):
         return False
     return True
-
-
-def _plant() -> Any:
-    from .params import PlantParams
-
-    return PlantParams()
 
 
 __all__ = ["TwinPool", "take_runs"]

@@ -14,7 +14,7 @@ from app.storage import sweeps as store
 from app.web.deps import CurrentUser, JobsDep, SessionDep
 from app.web.pages.common import PageRoute, render
 from app.web.problems import ApiProblem
-from app.web.routes.sweeps import SweepIn, _spec
+from app.web.routes.sweeps import SweepIn, spec_from_body
 
 router = APIRouter(route_class=PageRoute)
 
@@ -69,7 +69,7 @@ def sweep_queue(
             compensation=compensation or [],
             seed=int(seed),
         )
-        spec = _spec(body)
+        spec = spec_from_body(body)
     except ValidationError as exc:
         for e in exc.errors():
             errors[str((e.get("loc") or ("form",))[0])] = e.get("msg", "invalid")

@@ -112,7 +112,7 @@ class SweepOut(BaseModel):
         )
 
 
-def _spec(body: SweepIn) -> SweepSpec:
+def spec_from_body(body: SweepIn) -> SweepSpec:
     fields = body.model_dump(exclude={"chunk_runs"})
     try:
         spec = SweepSpec.from_dict(fields)
@@ -135,7 +135,7 @@ def queue_sweep(
     body: SweepIn, session: SessionDep, jobs: JobsDep, user: CurrentUser, response: Response
 ) -> SweepOut:
     """Store the sweep and queue one task per chunk of runs; poll its URL for the result."""
-    sweep_id = sweep_jobs.submit(jobs, _spec(body), chunk_runs=body.chunk_runs)
+    sweep_id = sweep_jobs.submit(jobs, spec_from_body(body), chunk_runs=body.chunk_runs)
     response.headers["Location"] = f"/api/v1/sweeps/{sweep_id}"
     return SweepOut.of(store.get_sweep(session, sweep_id))
 
